@@ -1,0 +1,254 @@
+"""Frozen, keyword-only configs whose defaults are the paper's values.
+
+Every hyperparameter default is the paper's Table "Hyperparameter settings" unless the field's
+comment says it is a project decision (the paper leaves it open) or a project extension.
+Platform profiles are named presets: ``TaricConfig.for_platform("scout_mini" | "go1")``.
+The ablation switches of the paper's Table (ablations) live here too, so that one navigator runs
+the full system and every variant.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Literal
+
+__all__ = [
+    "PLATFORM_TAU_TRAV",
+    "CueConfig",
+    "MemoryConfig",
+    "TaricConfig",
+    "TraversabilityConfig",
+]
+
+#: Traversability threshold per platform profile (paper, Sec. III-A.3).
+PLATFORM_TAU_TRAV: dict[str, float] = {"scout_mini": 0.7, "go1": 0.5}
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise ValueError(message)
+
+
+def _check_grid(name: str, grid: tuple[int, int]) -> None:
+    _require(
+        len(grid) == 2 and all(isinstance(n, int) and n >= 1 for n in grid),
+        f"{name} must be (rows, cols) of positive ints, actual value: {grid!r}",
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class CueConfig:
+    """Exploration cue, goal pyramid and visibility gate (paper Sec. III-A.1, III-A.2)."""
+
+    top_k: int = 2
+    """K: exploration tiles kept; goal extraction runs inside the box that covers them."""
+    exploration_grid: tuple[int, int] = (1, 4)
+    """(rows, cols) exploration partition. Project decision: four full-height vertical strips,
+    each a quarter of the image width, because the exploration cue is a *direction* and a strip
+    holds everything seen in that direction (near path and far landmark alike)."""
+    tau_vis: float = 1.5
+    """Visibility gate: visible iff max(s) / (mean(s) + eps) > tau_vis on the fused coarse level."""
+    eps: float = 1e-6
+    """The epsilon of the peakedness ratio."""
+    focus: Literal["coarse", "fine"] = "fine"
+    """Goal focus pixel o_t. ``"coarse"`` (the paper's literal text): centre of the top coarse
+    tile. ``"fine"`` (default, project decision): descend from the top coarse tile to its best
+    fused mid child, then to that cell's best fine child, and take the fine tile's centre. The
+    coarse centre quantises o_t to a third of the goal region (about 107 px, 19 deg, in a 640 px
+    image), an error many times the paper's own sigma_obs = 15 px and one that makes two rays
+    to the same goal parallel on a straight approach; a fine tile (about 27 x 60 px) matches
+    sigma_obs. The top coarse tile, and so the gate, is the same for both."""
+    exploration_cue: bool = True
+    """Ablation "w/o Cue Extraction" when False: no exploration tiles, the goal pyramid covers the
+    whole image, and when the gate fails the bearing is the unstable top-tile goal guess instead
+    of an exploration bearing (no exploration fallback)."""
+
+    def __post_init__(self) -> None:
+        _check_grid("exploration_grid", self.exploration_grid)
+        n_tiles = self.exploration_grid[0] * self.exploration_grid[1]
+        _require(
+            1 <= self.top_k <= n_tiles,
+            f"top_k must be in [1, {n_tiles}] for exploration_grid {self.exploration_grid}, "
+            f"actual value: {self.top_k}",
+        )
+        _require(self.tau_vis > 0, f"tau_vis must be > 0, actual value: {self.tau_vis}")
+        _require(self.eps > 0, f"eps must be > 0, actual value: {self.eps}")
+        _require(
+            self.focus in ("coarse", "fine"),
+            f"focus must be 'coarse' or 'fine', actual value: {self.focus!r}",
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class TraversabilityConfig:
+    """Sector traversability profile and grounding operator G (paper Sec. III-A.3)."""
+
+    n_sectors: int = 10
+    """N heading sectors over the horizontal field of view."""
+    beta: float = 0.5
+    """EMA factor: mu_i <- (1 - beta) mu_i + beta s_i."""
+    lam: float = 1.0
+    """Risk sensitivity lambda: sector i is traversable iff mu_i - lam sigma_i >= tau_trav."""
+    tau_trav: float = 0.7
+    """Traversability threshold; 0.7 wheeled (Scout Mini), 0.5 legged (Go1)."""
+    std_window: int = 5
+    """Project decision: sigma_i is the population std of the last ``std_window`` raw scores of
+    sector i (the paper says "recent scores"). Five updates at 0.3-0.5 Hz span 10-17 s."""
+    reset_yaw_rad: float | None = None
+    """Project decision: a sector's history describes one direction only while the camera keeps
+    it; when the camera turned more than this between two sector updates the profile restarts.
+    ``None`` means one sector width (hfov / N)."""
+    grounding: bool = True
+    """Ablation "w/o Trav. Grounding" when False: semantic bearings are used directly as headings."""
+
+    def __post_init__(self) -> None:
+        _require(
+            isinstance(self.n_sectors, int) and self.n_sectors >= 1,
+            f"n_sectors must be a positive int, actual value: {self.n_sectors!r}",
+        )
+        _require(0.0 < self.beta <= 1.0, f"beta must be in (0, 1], actual value: {self.beta}")
+        _require(self.lam >= 0.0, f"lam must be >= 0, actual value: {self.lam}")
+        _require(0.0 <= self.tau_trav <= 1.0, f"tau_trav must be in [0, 1], actual value: {self.tau_trav}")
+        _require(
+            isinstance(self.std_window, int) and self.std_window >= 1,
+            f"std_window must be a positive int, actual value: {self.std_window!r}",
+        )
+        _require(
+            self.reset_yaw_rad is None or self.reset_yaw_rad > 0,
+            f"reset_yaw_rad must be None or > 0, actual value: {self.reset_yaw_rad}",
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class MemoryConfig:
+    """World-aligned 3D particle cue memory and its cone readout (paper Sec. III-B)."""
+
+    kind: Literal["3d", "2d"] = "3d"
+    """``"3d"``: the paper's particle memory. ``"2d"``: ablation "w/o 3D Cue Memory", a
+    robot-centric direction memory (the last goal bearing, rotated with odometry yaw but blind to
+    translation), read out with the narrowest cone."""
+    n_particles: int = 200
+    """M particles."""
+    sigma_proc_m: float = 0.1
+    """Diffusion added to every particle at each visible update."""
+    sigma_obs_px: float = 15.0
+    """Reprojection likelihood std, in pixels of a ``sigma_obs_ref_width_px`` wide image."""
+    sigma_obs_ref_width_px: int = 640
+    """Project decision: sigma_obs scales linearly with the image width (the paper gives 15 px
+    for a 640x480 input), i.e. it is a fixed fraction of the horizontal field of view."""
+    sigma_init_m: float = 1.0
+    """Isotropic std of the initial particle cloud (paper bootstrap)."""
+    min_baseline_m: float = 0.5
+    """Minimum distance between the two bootstrap camera positions."""
+    ess_fraction: float = 0.5
+    """Systematic resampling when ESS < ess_fraction * M."""
+    bootstrap: Literal["robust", "paper"] = "robust"
+    """``"paper"``: the paper's exact memory (bootstrap from the first two visible poses >=
+    min_baseline_m apart, midpoint, isotropic sigma_init_m cloud; plain systematic resampling).
+    ``"robust"`` (default, project extension): waits for ``min_parallax_rad`` of parallax between
+    two mutually consistent rays, spreads the initial particles along the ray by the
+    triangulation's depth uncertainty (in inverse depth), replays the rays buffered meanwhile, and
+    regularises resampling with a mean- and covariance-preserving jitter. See ``taric.memory``."""
+    min_parallax_rad: float = math.radians(2.0)
+    """Robust bootstrap: the angle two bootstrap rays must make at the triangulated point."""
+    max_buffered_rays: int = 32
+    """Robust bootstrap: visible rays kept while waiting for parallax."""
+    max_range_m: float = 1500.0
+    """Robust preset: the farthest a goal may be; triangulations beyond it are not used, and
+    neither the initial cloud nor the resampling jitter places particles farther along a ray."""
+    theta_min_rad: float = math.radians(15.0)
+    """Cone half-angle at zero uncertainty."""
+    theta_max_rad: float = math.radians(60.0)
+    """Cone half-angle as uncertainty grows without bound."""
+    gamma_m2: float = 1.0
+    """Uncertainty scale of the cone: theta = theta_min + (1 - exp(-c / gamma)) (theta_max - theta_min)."""
+
+    def __post_init__(self) -> None:
+        _require(self.kind in ("3d", "2d"), f"kind must be '3d' or '2d', actual value: {self.kind!r}")
+        _require(
+            self.bootstrap in ("robust", "paper"),
+            f"bootstrap must be 'robust' or 'paper', actual value: {self.bootstrap!r}",
+        )
+        _require(
+            isinstance(self.n_particles, int) and self.n_particles >= 2,
+            f"n_particles must be an int >= 2, actual value: {self.n_particles!r}",
+        )
+        for name in ("sigma_proc_m", "min_baseline_m", "min_parallax_rad"):
+            value = getattr(self, name)
+            _require(value >= 0.0, f"{name} must be >= 0, actual value: {value}")
+        for name in ("sigma_obs_px", "sigma_init_m", "gamma_m2", "max_range_m"):
+            value = getattr(self, name)
+            _require(value > 0.0, f"{name} must be > 0, actual value: {value}")
+        _require(
+            self.sigma_obs_ref_width_px > 0,
+            f"sigma_obs_ref_width_px must be > 0, actual value: {self.sigma_obs_ref_width_px}",
+        )
+        _require(
+            0.0 < self.ess_fraction <= 1.0,
+            f"ess_fraction must be in (0, 1], actual value: {self.ess_fraction}",
+        )
+        _require(
+            self.max_buffered_rays >= 2,
+            f"max_buffered_rays must be >= 2, actual value: {self.max_buffered_rays}",
+        )
+        _require(
+            0.0 <= self.theta_min_rad <= self.theta_max_rad <= math.pi,
+            "need 0 <= theta_min_rad <= theta_max_rad <= pi, actual values: "
+            f"{self.theta_min_rad}, {self.theta_max_rad}",
+        )
+
+    def sigma_obs_px_for(self, image_width_px: int) -> float:
+        """sigma_obs in pixels for an image of this width (linear scaling, see the field)."""
+        return self.sigma_obs_px * image_width_px / self.sigma_obs_ref_width_px
+
+
+@dataclass(frozen=True, kw_only=True)
+class TaricConfig:
+    """Everything the navigator needs; defaults are the paper's Scout Mini settings."""
+
+    cues: CueConfig = field(default_factory=CueConfig)
+    traversability: TraversabilityConfig = field(default_factory=TraversabilityConfig)
+    memory: MemoryConfig = field(default_factory=MemoryConfig)
+
+    @classmethod
+    def for_platform(cls, platform: str, **overrides: object) -> TaricConfig:
+        """The paper's preset for ``"scout_mini"`` (tau_trav 0.7) or ``"go1"`` (tau_trav 0.5).
+
+        ``overrides`` replace top-level fields (``cues=``, ``traversability=``, ``memory=``); a
+        given ``traversability`` keeps its own fields except tau_trav, which the platform sets.
+        """
+        if platform not in PLATFORM_TAU_TRAV:
+            raise ValueError(
+                f"platform must be one of {sorted(PLATFORM_TAU_TRAV)}, actual value: {platform!r}"
+            )
+        unknown = set(overrides) - {f.name for f in fields(cls)}
+        if unknown:
+            raise TypeError(f"unknown TaricConfig fields: {sorted(unknown)}")
+        config = cls(**overrides)  # type: ignore[arg-type]
+        trav = replace(config.traversability, tau_trav=PLATFORM_TAU_TRAV[platform])
+        return replace(config, traversability=trav)
+
+    def ablation(self, name: str) -> TaricConfig:
+        """The paper's ablations by name: ``"full"``, ``"no_cue_extraction"``, ``"2d_memory"``,
+        ``"no_grounding"``; and two presets of the paper's literal text: ``"paper_bootstrap"``
+        (the exact memory bootstrap) and ``"paper_literal"`` (that bootstrap and the coarse-tile
+        focus pixel)."""
+        if name == "full":
+            return self
+        if name == "no_cue_extraction":
+            return replace(self, cues=replace(self.cues, exploration_cue=False))
+        if name == "2d_memory":
+            return replace(self, memory=replace(self.memory, kind="2d"))
+        if name == "no_grounding":
+            return replace(self, traversability=replace(self.traversability, grounding=False))
+        if name == "paper_bootstrap":
+            return replace(self, memory=replace(self.memory, bootstrap="paper"))
+        if name == "paper_literal":
+            return replace(
+                self, cues=replace(self.cues, focus="coarse"), memory=replace(self.memory, bootstrap="paper")
+            )
+        raise ValueError(
+            "ablation must be one of 'full', 'no_cue_extraction', '2d_memory', 'no_grounding', "
+            f"'paper_bootstrap', 'paper_literal', actual value: {name!r}"
+        )

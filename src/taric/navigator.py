@@ -1,0 +1,373 @@
+"""The per-step TARIC pipeline: cues -> traversability -> memory -> guidance (paper Sec. III).
+
+``TaricNavigator.step(obs)`` is ``update(perceive(obs))``. The split lets a robot runtime run the
+slow model calls (``perceive``) off the control thread, apply a result with the poses of its
+capture time (``update``), and re-read guidance at the current pose at a higher rate
+(``guide``), which is the paper's three-layer runtime.
+
+Decisions where the paper is silent (documented in the README):
+
+* **Bearing outside the field of view** (only a memory bearing can be): turn in place towards
+  it; the heading is the bearing itself, since rotating on the spot needs no traversable sector.
+* **Nothing traversable.** Memory mode falls back to the exploration heading (paper); when that
+  cannot be grounded either, ``heading_rad`` is None and the robot turns in place by one field
+  of view towards the bearing's side to look for a way. That starts a *detour*: the side is
+  latched, and while it lasts an out-of-view bearing is not turned back to (the view there was
+  just found blocked) but grounded by G like any other, which snaps it to the traversable
+  sector nearest to it, so the robot follows the obstacle's edge. The detour ends when a
+  bearing in view is traversable as it is, or at ``reset``.
+* **Grounding frame.** Sector evidence is camera-relative at capture time, so bearings are
+  grounded relative to the capture camera's yaw, also when ``guide`` runs at a later pose.
+* **A failing model** (exception or malformed reply) costs that part of the step only: failed
+  exploration scores mean the pyramid covers the whole image and the fallback bearing is
+  straight ahead; failed goal scores mean not visible; failed sector scores mean the profile is
+  not updated. Each failure is counted in ``stats``.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from taric.config import TaricConfig
+from taric.cues import exploration_cue, goal_cue, image_box, pixel_bearing, tile_boxes
+from taric.geometry import PinholeCamera, camera_yaw, check_pose, relative_to_camera, wrap_angle
+from taric.memory import ParticleCueMemory, cone_half_angle_rad
+from taric.memory2d import RobotCentricMemory
+from taric.traversability import TraversabilityProfile, ground_bearing, sector_centers_rad
+from taric.types import Guidance, Mode, Observation, Phrases, check_scores
+
+if TYPE_CHECKING:
+    from taric.perception.base import Perception
+
+__all__ = ["NavigatorStats", "PerceptionResult", "TaricNavigator"]
+
+
+@dataclass(kw_only=True)
+class NavigatorStats:
+    """Counters of one episode (since ``reset``)."""
+
+    steps: int = 0
+    """Perception results integrated."""
+    visible_steps: int = 0
+    """Steps whose goal cue passed the visibility gate."""
+    failures: Counter[str] = field(default_factory=Counter)
+    """Degraded perception calls by part: parse, exploration, goal, sectors."""
+    modes: Counter[str] = field(default_factory=Counter)
+    """Guidance mode of each integrated step."""
+
+    @property
+    def perception_failures(self) -> int:
+        """All degraded perception calls."""
+        return sum(self.failures.values())
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class PerceptionResult:
+    """The model outputs of one frame, with the frame (and so its capture poses)."""
+
+    obs: Observation
+    exploration_boxes: NDArray[np.float64] | None
+    """Exploration tiles; None when exploration cue extraction is disabled."""
+    exploration_scores: NDArray[np.float64] | None
+    """Validated tile scores; None when disabled or failed."""
+    region: NDArray[np.float64]
+    """Box the goal pyramid was laid over."""
+    pyramid_scores: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None
+    """Validated raw 2x3, 4x6, 8x12 scores; None when failed."""
+    sector_scores: NDArray[np.float64] | None
+    """Validated sector scores; None when failed."""
+    failures: tuple[str, ...] = ()
+    """Parts that failed: "exploration", "goal", "sectors"."""
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class _CueState:
+    """What ``update`` learnt from the latest perception result, read by ``guide``."""
+
+    stamp_s: float
+    world_from_cam: NDArray[np.float64]
+    visible: bool
+    goal_bearing_rad: float | None
+    fallback_bearing_rad: float
+    focus_px: NDArray[np.float64] | None
+    perception_ok: bool
+
+
+class TaricNavigator:
+    """TARIC guidance from RGB, camera and pose: ``reset(instruction)`` then ``step(obs)`` per frame."""
+
+    def __init__(
+        self,
+        config: TaricConfig,
+        perception: Perception,
+        camera: PinholeCamera,
+        rng: np.random.Generator,
+    ) -> None:
+        if not isinstance(config, TaricConfig):
+            raise TypeError(f"config must be a TaricConfig, actual type: {type(config).__name__}")
+        if not isinstance(camera, PinholeCamera):
+            raise TypeError(f"camera must be a PinholeCamera, actual type: {type(camera).__name__}")
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy Generator, actual type: {type(rng).__name__}")
+        self.config = config
+        self.perception = perception
+        self.camera = camera
+        trav = config.traversability
+        self.sector_centers_rad = sector_centers_rad(camera.hfov_rad, trav.n_sectors)
+        self._reset_yaw_rad = trav.reset_yaw_rad or camera.hfov_rad / trav.n_sectors
+        self.profile = TraversabilityProfile(trav.n_sectors, trav)
+        self.memory: ParticleCueMemory | RobotCentricMemory
+        if config.memory.kind == "3d":
+            self.memory = ParticleCueMemory(config.memory, camera, rng)
+        else:
+            self.memory = RobotCentricMemory(camera)
+        self._exploration_boxes = tile_boxes(image_box(camera), *config.cues.exploration_grid)
+        self.phrases: Phrases | None = None
+        self.stats = NavigatorStats()
+        self._state: _CueState | None = None
+        self._profile_yaw_rad: float | None = None
+        self._detour_side: float | None = None
+
+    # -- episode -------------------------------------------------------------------------------
+
+    def reset(self, instruction: str | Phrases) -> Phrases:
+        """Start an episode: parse the instruction (or take given phrases) and clear all state.
+
+        A failing parse degrades to using the whole instruction as both phrases (counted).
+        """
+        self.stats = NavigatorStats()
+        self.memory.reset()
+        self.profile.reset()
+        self._state = None
+        self._profile_yaw_rad = None
+        self._detour_side = None
+        if isinstance(instruction, Phrases):
+            self.phrases = instruction
+            return instruction
+        if not isinstance(instruction, str) or not instruction.strip():
+            raise ValueError(f"instruction must be a non-empty str, actual value: {instruction!r}")
+        try:
+            phrases = self.perception.parse_instruction(instruction)
+            if not isinstance(phrases, Phrases):
+                raise TypeError(f"parse_instruction returned {type(phrases).__name__}, not Phrases")
+        except Exception:
+            self.stats.failures["parse"] += 1
+            phrases = Phrases(goal=instruction.strip(), exploration=instruction.strip())
+        self.phrases = phrases
+        return phrases
+
+    def step(self, obs: Observation) -> Guidance:
+        """Perceive one frame and integrate it: the whole per-step pipeline."""
+        return self.update(self.perceive(obs))
+
+    # -- layer 1: model calls --------------------------------------------------------------------
+
+    def perceive(self, obs: Observation) -> PerceptionResult:
+        """Run the model on one frame (exploration tiles, goal pyramid, sectors); never raises for
+        a failing model, only for an observation that does not match the navigator."""
+        phrases = self._require_phrases()
+        self._check_observation(obs)
+        failures: list[str] = []
+        exploration_scores = None
+        boxes = self._exploration_boxes if self.config.cues.exploration_cue else None
+        region = image_box(self.camera)
+        if boxes is not None:
+            exploration_scores = self._call(
+                failures,
+                "exploration",
+                lambda: self.perception.score_tiles(obs, boxes, phrases.exploration),
+                len(boxes),
+            )
+            if exploration_scores is not None:
+                region = exploration_cue(exploration_scores, boxes, self.config.cues.top_k).region
+        pyramid = self._call_pyramid(failures, obs, region, phrases.goal)
+        sectors = self._call(
+            failures,
+            "sectors",
+            lambda: self.perception.score_sectors(obs, self.config.traversability.n_sectors),
+            self.config.traversability.n_sectors,
+        )
+        return PerceptionResult(
+            obs=obs,
+            exploration_boxes=boxes,
+            exploration_scores=exploration_scores,
+            region=region,
+            pyramid_scores=pyramid,
+            sector_scores=sectors,
+            failures=tuple(failures),
+        )
+
+    def _call(self, failures: list[str], part: str, query, n_expected: int) -> NDArray[np.float64] | None:
+        try:
+            return check_scores(query(), n_expected, f"{part} scores")
+        except Exception:
+            failures.append(part)
+            return None
+
+    def _call_pyramid(self, failures: list[str], obs: Observation, region: NDArray[np.float64], phrase: str):
+        try:
+            levels = self.perception.score_pyramid(obs, region, phrase)
+            return tuple(
+                check_scores(level, n, f"goal scores level {i}")
+                for i, (level, n) in enumerate(zip(levels, (6, 24, 96), strict=True))
+            )
+        except Exception:
+            failures.append("goal")
+            return None
+
+    # -- layer 2: integration ------------------------------------------------------------------
+
+    def update(self, result: PerceptionResult) -> Guidance:
+        """Integrate one perception result with the poses of its capture time (paper Eq. 1-3)."""
+        self._require_phrases()
+        obs = result.obs
+        cues = self.config.cues
+        self.stats.steps += 1
+        self.stats.failures.update(result.failures)
+        world_from_cam = obs.world_from_cam
+
+        goal = None
+        if result.pyramid_scores is not None:
+            goal = goal_cue(*result.pyramid_scores, result.region, cues)
+        visible = goal is not None and goal.visible
+        goal_bearing = pixel_bearing(self.camera, world_from_cam, goal.top_px) if visible else None
+
+        if result.exploration_scores is not None:
+            cue = exploration_cue(result.exploration_scores, result.exploration_boxes, cues.top_k)
+            fallback = pixel_bearing(self.camera, world_from_cam, cue.center_px)
+        elif not cues.exploration_cue and goal is not None:
+            fallback = pixel_bearing(self.camera, world_from_cam, goal.top_px)  # unstable goal guess
+        else:
+            fallback = camera_yaw(world_from_cam)
+
+        if result.sector_scores is not None:
+            self._update_profile(result.sector_scores, camera_yaw(world_from_cam))
+        if visible:
+            self.stats.visible_steps += 1
+            self._observe_memory(goal.top_px, obs)
+
+        self._state = _CueState(
+            stamp_s=obs.stamp_s,
+            world_from_cam=world_from_cam,
+            visible=visible,
+            goal_bearing_rad=goal_bearing,
+            fallback_bearing_rad=fallback,
+            focus_px=goal.top_px if visible else None,
+            perception_ok=not result.failures,
+        )
+        guidance = self.guide(obs.world_from_base)
+        self.stats.modes[guidance.mode] += 1
+        return guidance
+
+    def _update_profile(self, scores: NDArray[np.float64], cam_yaw_rad: float) -> None:
+        turned_rad = (
+            0.0 if self._profile_yaw_rad is None else abs(wrap_angle(cam_yaw_rad - self._profile_yaw_rad))
+        )
+        if turned_rad > self._reset_yaw_rad:
+            self.profile.reset()
+        self._profile_yaw_rad = cam_yaw_rad
+        self.profile.update(scores)
+
+    def _observe_memory(self, focus_px: NDArray[np.float64], obs: Observation) -> None:
+        if isinstance(self.memory, RobotCentricMemory):
+            self.memory.observe(focus_px, obs.world_from_cam, obs.world_from_base)
+        else:
+            self.memory.observe(focus_px, obs.world_from_cam)
+
+    # -- readout -------------------------------------------------------------------------------
+
+    def guide(self, world_from_base: NDArray[np.float64]) -> Guidance:
+        """Guidance at the robot's current odometry pose from the latest integrated result
+        (paper Sec. III-B.4): the goal cue if visible, else the memory readout, else exploration."""
+        base = check_pose(world_from_base, "world_from_base")
+        state = self._state
+        if state is None:
+            raise RuntimeError("guide() needs at least one update(); call step() or update() first")
+        traversable = self.profile.traversable_mask()
+        cone = None
+        mode: Mode
+        if state.visible:
+            mode, bearing = "goal", state.goal_bearing_rad
+        else:
+            bearing = self._memory_bearing(base)
+            mode = "memory" if bearing is not None else "exploration"
+            if bearing is None:
+                bearing = state.fallback_bearing_rad
+        if mode == "memory":
+            cone = cone_half_angle_rad(self.memory.uncertainty, self.config.memory)
+        heading, turn, target = self._ground(bearing, traversable, cone, state.world_from_cam)
+        if mode == "memory" and heading is None and not turn:
+            mode, bearing = "exploration", state.fallback_bearing_rad
+            heading, turn, target = self._ground(bearing, traversable, None, state.world_from_cam)
+        return Guidance(
+            stamp_s=state.stamp_s,
+            visible=state.visible,
+            mode=mode,
+            bearing_rad=bearing,
+            heading_rad=heading,
+            turn_in_place=turn,
+            turn_target_rad=target,
+            focus_px=state.focus_px,
+            memory_mean=None if self.memory.mean is None else np.asarray(self.memory.mean).copy(),
+            memory_uncertainty=self.memory.uncertainty,
+            cone_half_angle_rad=cone,
+            traversable=traversable,
+            sector_mean=self.profile.mean,
+            sector_std=self.profile.std,
+            perception_ok=state.perception_ok,
+        )
+
+    def _memory_bearing(self, world_from_base: NDArray[np.float64]) -> float | None:
+        if not self.memory.initialized:
+            return None
+        if isinstance(self.memory, RobotCentricMemory):
+            return self.memory.bearing_for(world_from_base)
+        return self.memory.bearing_from(world_from_base[:3, 3])
+
+    def _ground(
+        self,
+        bearing_rad: float,
+        traversable: NDArray[np.bool_],
+        cone_rad: float | None,
+        world_from_cam: NDArray[np.float64],
+    ) -> tuple[float | None, bool, float | None]:
+        """(heading, turn_in_place, turn_target) for a world-yaw bearing (decisions: module docstring).
+
+        With ``cone_rad`` a failed grounding returns (None, False, None) so that the caller can
+        fall back to the exploration heading.
+        """
+        cam_yaw = camera_yaw(world_from_cam)
+        rel = relative_to_camera(bearing_rad, world_from_cam)
+        outside = abs(rel) > self.camera.hfov_rad / 2.0
+        if outside and self._detour_side is None:
+            return bearing_rad, True, bearing_rad
+        if not self.config.traversability.grounding:
+            return bearing_rad, False, None
+        grounded = ground_bearing(rel, self.sector_centers_rad, traversable, cone_rad)
+        if grounded is not None:
+            if not outside and grounded == rel:
+                self._detour_side = None
+            return float(wrap_angle(cam_yaw + grounded)), False, None
+        if cone_rad is not None:
+            return None, False, None
+        if self._detour_side is None:
+            self._detour_side = 1.0 if rel >= 0.0 else -1.0
+        return None, True, float(wrap_angle(cam_yaw + self._detour_side * self.camera.hfov_rad))
+
+    # -- helpers -------------------------------------------------------------------------------
+
+    def _require_phrases(self) -> Phrases:
+        if self.phrases is None:
+            raise RuntimeError("call reset(instruction) before step()")
+        return self.phrases
+
+    def _check_observation(self, obs: Observation) -> None:
+        if not isinstance(obs, Observation):
+            raise TypeError(f"obs must be an Observation, actual type: {type(obs).__name__}")
+        if obs.camera != self.camera:
+            raise ValueError(f"obs.camera {obs.camera} does not match the navigator's camera {self.camera}")

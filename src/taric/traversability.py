@@ -1,0 +1,163 @@
+"""Sector traversability profile and the grounding operator G (paper Sec. III-A.3, III-B.4).
+
+Sectors split the camera's horizontal field of view into N equal angular widths. Angles are
+relative to the camera's forward axis, positive = left; **sector 0 is the leftmost** (it is the
+left-most strip of the image, so sectors read left to right in the image as their index grows).
+
+Decisions where the paper is silent:
+
+* sigma_i is the population std of the last ``TraversabilityConfig.std_window`` raw scores of
+  sector i (0 after one update); mu_i starts at the first raw score, then follows the EMA.
+* When no sector qualifies, ``ground_bearing`` returns None; the navigator then falls back
+  (memory cone -> exploration heading -> turn in place), see ``taric.navigator``.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from taric.config import TraversabilityConfig
+from taric.geometry import PinholeCamera, wrap_angle
+from taric.types import check_scores
+
+__all__ = [
+    "TraversabilityProfile",
+    "ground_bearing",
+    "sector_centers_rad",
+    "sector_columns_px",
+    "sector_edges_rad",
+    "sector_index",
+]
+
+
+def _check_fov(hfov_rad: float, n: int) -> None:
+    if not (0.0 < hfov_rad < 2.0 * np.pi):
+        raise ValueError(f"hfov_rad must be in (0, 2 pi), actual value: {hfov_rad}")
+    if not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n must be a positive int, actual value: {n!r}")
+
+
+def sector_edges_rad(hfov_rad: float, n: int) -> NDArray[np.float64]:
+    """The n + 1 sector boundaries from +hfov/2 (left edge) down to -hfov/2 (right edge)."""
+    _check_fov(hfov_rad, n)
+    return np.linspace(hfov_rad / 2.0, -hfov_rad / 2.0, n + 1)
+
+
+def sector_centers_rad(hfov_rad: float, n: int) -> NDArray[np.float64]:
+    """Centre angle of each of n equal sectors, index 0 leftmost (largest positive angle)."""
+    edges = sector_edges_rad(hfov_rad, n)
+    return (edges[:-1] + edges[1:]) / 2.0
+
+
+def sector_index(angle_rel_rad: float, hfov_rad: float, n: int) -> int | None:
+    """The sector containing a camera-relative angle, None outside the field of view."""
+    _check_fov(hfov_rad, n)
+    angle = float(wrap_angle(angle_rel_rad))
+    if abs(angle) > hfov_rad / 2.0:
+        return None
+    return min(int((hfov_rad / 2.0 - angle) / (hfov_rad / n)), n - 1)
+
+
+def sector_columns_px(camera: PinholeCamera, n: int) -> NDArray[np.float64]:
+    """Pixel column bounds (n, 2) = (u_left, u_right) of each sector in the image (for backends
+    that crop or overlay sectors). Equal angles are unequal pixel widths under a pinhole."""
+    edges = sector_edges_rad(camera.hfov_rad, n)
+    columns = np.clip(camera.column_of_relative_angle(edges), 0.0, float(camera.width))
+    return np.stack([columns[:-1], columns[1:]], axis=1)
+
+
+class TraversabilityProfile:
+    """Per-sector EMA mean and recent-score std (paper Sec. III-A.3).
+
+    ``update(scores)`` takes one raw VLM score per sector in [0, 1]:
+    mu_i <- (1 - beta) mu_i + beta s_i, sigma_i = std of the last ``std_window`` raw scores.
+    A sector is traversable iff mu_i - lambda sigma_i >= tau_trav.
+    """
+
+    def __init__(self, n_sectors: int, config: TraversabilityConfig | None = None) -> None:
+        self.config = config if config is not None else TraversabilityConfig(n_sectors=n_sectors)
+        if n_sectors != self.config.n_sectors:
+            raise ValueError(f"n_sectors ({n_sectors}) must equal config.n_sectors ({self.config.n_sectors})")
+        self.n_sectors = n_sectors
+        self._history: deque[NDArray[np.float64]] = deque(maxlen=self.config.std_window)
+        self._mean = np.zeros(n_sectors)
+
+    @property
+    def n_updates(self) -> int:
+        """Raw score vectors in the current history window (0 after ``reset``)."""
+        return len(self._history)
+
+    def reset(self) -> None:
+        """Forget all scores (e.g. after the camera turned past ``reset_yaw_rad``)."""
+        self._history.clear()
+        self._mean = np.zeros(self.n_sectors)
+
+    def update(self, scores: ArrayLike) -> None:
+        """Fold one raw score vector (length N, values in [0, 1]) into the profile."""
+        raw = check_scores(scores, self.n_sectors, "sector scores")
+        beta = self.config.beta
+        self._mean = raw.copy() if not self._history else (1.0 - beta) * self._mean + beta * raw
+        self._history.append(raw)
+
+    @property
+    def mean(self) -> NDArray[np.float64]:
+        """mu_i (zeros before the first update: nothing is known to be traversable)."""
+        return self._mean.copy()
+
+    @property
+    def std(self) -> NDArray[np.float64]:
+        """sigma_i over the recent raw scores (zeros with fewer than two updates)."""
+        if len(self._history) < 2:
+            return np.zeros(self.n_sectors)
+        return np.std(np.stack(self._history), axis=0)
+
+    def traversable_mask(self, tau_trav: float | None = None, lam: float | None = None) -> NDArray[np.bool_]:
+        """mu_i - lam * sigma_i >= tau_trav (config values when not given); all False before any update."""
+        tau = self.config.tau_trav if tau_trav is None else tau_trav
+        risk = self.config.lam if lam is None else lam
+        if not self._history:
+            return np.zeros(self.n_sectors, dtype=bool)
+        return self._mean - risk * self.std >= tau
+
+
+def ground_bearing(
+    bearing_rad: float,
+    centers_rad: ArrayLike,
+    traversable: ArrayLike,
+    cone_half_angle_rad: float | None = None,
+) -> float | None:
+    """The grounding operator G (paper Eq. 2) and its cone-restricted form G_theta (Eq. 8).
+
+    All angles are camera-relative, positive = left. A bearing whose own sector (the one with
+    the nearest centre, while the bearing lies within the sectors' span) is traversable is kept
+    unchanged; otherwise it snaps to the centre of the closest traversable sector. With
+    ``cone_half_angle_rad`` only sectors whose centre is within the cone around the bearing
+    qualify. Returns None when nothing qualifies. Ties go to the sector nearer straight ahead.
+    """
+    if not np.isfinite(bearing_rad):
+        raise ValueError(f"bearing_rad must be finite, actual value: {bearing_rad}")
+    centers = np.asarray(centers_rad, dtype=np.float64).ravel()
+    mask = np.asarray(traversable, dtype=bool).ravel()
+    if centers.size == 0 or centers.shape != mask.shape or not np.all(np.isfinite(centers)):
+        raise ValueError(
+            f"centers_rad and traversable must be non-empty, finite and of equal length, actual shapes: "
+            f"{centers.shape}, {mask.shape}"
+        )
+    if cone_half_angle_rad is not None and not (cone_half_angle_rad >= 0.0):
+        raise ValueError(f"cone_half_angle_rad must be >= 0, actual value: {cone_half_angle_rad}")
+    offsets = np.abs(wrap_angle(centers - bearing_rad))
+    own = int(np.argmin(offsets))
+    half_width = np.abs(np.diff(centers)).max() / 2.0 if centers.size > 1 else np.inf
+    if mask[own] and offsets[own] <= half_width + 1e-12:
+        return float(bearing_rad)
+    candidates = mask.copy()
+    if cone_half_angle_rad is not None:
+        candidates &= offsets <= cone_half_angle_rad + 1e-12
+    if not candidates.any():
+        return None
+    order = np.lexsort((np.abs(centers), offsets))
+    best = next(int(i) for i in order if candidates[i])
+    return float(centers[best])

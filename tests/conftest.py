@@ -1,0 +1,87 @@
+"""Shared test fixtures: a camera, poses, and a scripted perception driven by true geometry."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from taric.geometry import BASE_FROM_OPTICAL, PinholeCamera, invert_pose, pose_from_xy_yaw, transform_points
+from taric.perception.base import Perception
+from taric.types import Observation, Phrases
+
+CAMERA = PinholeCamera.from_hfov(640, 480, math.radians(90.0))
+CAMERA_HEIGHT_M = 1.0
+
+
+def make_obs(
+    x: float, y: float, yaw: float, stamp_s: float = 0.0, camera: PinholeCamera = CAMERA
+) -> Observation:
+    """An observation of a level camera 1 m above a planar base pose."""
+    base = pose_from_xy_yaw(x, y, yaw)
+    base_from_cam = np.eye(4)
+    base_from_cam[:3, :3] = BASE_FROM_OPTICAL
+    base_from_cam[2, 3] = CAMERA_HEIGHT_M
+    rgb = np.zeros((camera.height, camera.width, 3), dtype=np.uint8)
+    return Observation(
+        rgb=rgb, stamp_s=stamp_s, camera=camera, world_from_cam=base @ base_from_cam, world_from_base=base
+    )
+
+
+@dataclass
+class ScriptedPerception(Perception):
+    """Perception whose replies a test sets: the goal shows where it really projects when
+    ``goal_visible``; exploration tiles and sectors return the scripted arrays; ``fail`` makes the
+    named parts raise, ``malformed`` makes them return a wrong-length reply."""
+
+    goal_in_world: np.ndarray = field(default_factory=lambda: np.array([40.0, 20.0, 1.0]))
+    goal_visible: bool = False
+    exploration_scores: np.ndarray = field(default_factory=lambda: np.array([0.2, 0.9, 0.3, 0.1]))
+    sector_scores: np.ndarray = field(default_factory=lambda: np.full(10, 0.9))
+    fail: set[str] = field(default_factory=set)
+    malformed: set[str] = field(default_factory=set)
+    calls: list[str] = field(default_factory=list)
+
+    def parse_instruction(self, instruction: str) -> Phrases:
+        if "parse" in self.fail:
+            raise RuntimeError("model down")
+        return Phrases(goal="red library entrance", exploration="path along the lawn")
+
+    def score_tiles(self, obs: Observation, boxes_px: np.ndarray, phrase: str) -> np.ndarray:
+        part = "goal" if phrase == "red library entrance" else "exploration"
+        self.calls.append(part)
+        if part in self.fail:
+            raise TimeoutError(f"{part} timed out")
+        if part in self.malformed:
+            return np.full(len(boxes_px) - 1, 0.5)
+        if part == "exploration":
+            return np.asarray(self.exploration_scores, dtype=float)
+        scores = np.full(len(boxes_px), 0.05)
+        if self.goal_visible:
+            pixel, in_front = obs.camera.project(
+                transform_points(invert_pose(obs.world_from_cam), self.goal_in_world)
+            )
+            if in_front:
+                inside = (
+                    (boxes_px[:, 0] <= pixel[0])
+                    & (pixel[0] < boxes_px[:, 2])
+                    & (boxes_px[:, 1] <= pixel[1])
+                    & (pixel[1] < boxes_px[:, 3])
+                )
+                scores[inside] = 0.9
+        return scores
+
+    def score_sectors(self, obs: Observation, n_sectors: int) -> np.ndarray:
+        self.calls.append("sectors")
+        if "sectors" in self.fail:
+            raise ConnectionError("sectors failed")
+        if "sectors" in self.malformed:
+            return np.array([math.nan] * n_sectors)
+        return np.asarray(self.sector_scores, dtype=float)
+
+
+@pytest.fixture
+def camera() -> PinholeCamera:
+    return CAMERA

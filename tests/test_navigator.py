@@ -1,0 +1,232 @@
+import math
+
+import numpy as np
+import pytest
+
+from conftest import CAMERA, ScriptedPerception, make_obs
+from taric.config import TaricConfig
+from taric.cues import box_centers, tile_boxes
+from taric.geometry import PinholeCamera, camera_yaw, wrap_angle
+from taric.navigator import TaricNavigator
+from taric.traversability import sector_centers_rad
+
+CENTERS = sector_centers_rad(CAMERA.hfov_rad, 10)
+
+
+def navigator_for(
+    perception: ScriptedPerception, config: TaricConfig | None = None, seed: int = 0
+) -> TaricNavigator:
+    navigator = TaricNavigator(config or TaricConfig(), perception, CAMERA, np.random.default_rng(seed))
+    navigator.reset("Deliver the package to the red library entrance. Follow the path along the lawn.")
+    return navigator
+
+
+def true_yaw(goal: np.ndarray, x: float, y: float) -> float:
+    return math.atan2(goal[1] - y, goal[0] - x)
+
+
+def drive_visible(navigator: TaricNavigator, perception: ScriptedPerception, n: int = 12):
+    """Drive north-east past the goal with it in view until the memory exists."""
+    perception.goal_visible = True
+    guidance = None
+    for i in range(n):
+        x, y = 2.0 * i, -1.5 * i
+        guidance = navigator.step(make_obs(x, y, true_yaw(perception.goal_in_world, x, y), stamp_s=i))
+    return guidance, (x, y)
+
+
+def test_mode_sequence_exploration_goal_memory_exploration() -> None:
+    perception = ScriptedPerception()
+    navigator = navigator_for(perception)
+
+    # 1. no evidence: the exploration bearing, the centre ray of the top strip (index 1)
+    guidance = navigator.step(make_obs(0.0, 0.0, 0.0))
+    assert (guidance.mode, guidance.visible) == ("exploration", False)
+    strip_center = box_centers(tile_boxes([0, 0, 640, 480], 1, 4)[1])[0]
+    assert guidance.bearing_rad == pytest.approx(CAMERA.relative_angle_of_pixel_column(strip_center[0]))
+    assert guidance.heading_rad == pytest.approx(guidance.bearing_rad)  # all sectors traversable
+    assert guidance.memory_mean is None and guidance.focus_px is None
+
+    # 2. the goal shows: goal mode, the bearing points at the goal, the memory bootstraps
+    guidance, (x, y) = drive_visible(navigator, perception)
+    assert (guidance.mode, guidance.visible) == ("goal", True)
+    assert guidance.focus_px is not None
+    assert abs(wrap_angle(guidance.bearing_rad - true_yaw(perception.goal_in_world, x, y))) < math.radians(
+        3.0
+    )
+    assert navigator.memory.initialized
+    assert (
+        np.linalg.norm(guidance.memory_mean[:2] - perception.goal_in_world[:2]) < 3.0
+    )  # tiles quantise height
+
+    # 3. the cue is lost: memory mode, the bearing from the memory at the current pose, a cone
+    perception.goal_visible = False
+    x, y = x + 3.0, y - 3.0
+    yaw_to_goal = true_yaw(perception.goal_in_world, x, y)
+    guidance = navigator.step(make_obs(x, y, yaw_to_goal + 0.1))
+    assert (guidance.mode, guidance.visible) == ("memory", False)
+    assert abs(wrap_angle(guidance.bearing_rad - yaw_to_goal)) < math.radians(5.0)
+    assert math.radians(15.0) <= guidance.cone_half_angle_rad <= math.radians(60.0)
+    assert guidance.heading_rad == pytest.approx(guidance.bearing_rad)
+
+    # 4. nothing traversable inside the cone: fall back to the exploration-driven heading
+    # (bearing 34 deg right of the camera, only the leftmost sector at 40.5 deg left is free: 75 deg
+    # apart, wider than the widest cone)
+    perception.sector_scores = np.array([0.9] + [0.1] * 9)
+    cam_yaw = yaw_to_goal + 0.6
+    for _ in range(navigator.config.traversability.std_window):
+        guidance = navigator.step(make_obs(x, y, cam_yaw))
+    assert guidance.mode == "exploration"
+    assert guidance.heading_rad == pytest.approx(float(wrap_angle(cam_yaw + CENTERS[0])))
+    assert navigator.stats.modes["memory"] >= 1 and navigator.stats.modes["exploration"] >= 2
+
+
+def test_goal_bearing_is_grounded_to_closest_traversable_sector() -> None:
+    perception = ScriptedPerception(goal_in_world=np.array([30.0, 0.0, 1.0]), goal_visible=True)
+    perception.sector_scores = np.array([0.1] * 6 + [0.9] * 4)  # the goal, dead ahead, is blocked
+    navigator = navigator_for(perception)
+    guidance = navigator.step(make_obs(0.0, 0.0, 0.0))
+    assert guidance.mode == "goal"
+    assert abs(guidance.bearing_rad) < math.radians(5.0)
+    assert guidance.heading_rad == pytest.approx(CENTERS[6])  # -13.5 deg, the closest free sector
+    no_grounding = navigator_for(perception, TaricConfig().ablation("no_grounding"))
+    guidance = no_grounding.step(make_obs(0.0, 0.0, 0.0))
+    assert guidance.heading_rad == pytest.approx(guidance.bearing_rad)
+
+
+def test_memory_bearing_outside_view_turns_in_place() -> None:
+    perception = ScriptedPerception()
+    navigator = navigator_for(perception)
+    _, (x, y) = drive_visible(navigator, perception)
+    perception.goal_visible = False
+    yaw_away = true_yaw(perception.goal_in_world, x, y) + math.pi  # goal behind
+    guidance = navigator.step(make_obs(x, y, yaw_away))
+    assert guidance.mode == "memory"
+    assert guidance.turn_in_place
+    assert guidance.turn_target_rad == pytest.approx(guidance.bearing_rad)
+    assert guidance.heading_rad == pytest.approx(guidance.bearing_rad)
+
+
+def test_nothing_traversable_searches_on_a_latched_side() -> None:
+    perception = ScriptedPerception(sector_scores=np.full(10, 0.1))
+    navigator = navigator_for(perception)
+    guidance = navigator.step(make_obs(0.0, 0.0, 0.0))
+    assert guidance.heading_rad is None and guidance.turn_in_place
+    assert guidance.turn_target_rad == pytest.approx(CAMERA.hfov_rad)  # exploration bearing is left
+    # Having turned left, the bearing now lies to the right; the search keeps turning left.
+    perception.exploration_scores = np.array([0.1, 0.2, 0.3, 0.9])
+    guidance = navigator.step(make_obs(0.0, 0.0, 1.0))
+    assert guidance.turn_target_rad == pytest.approx(1.0 + CAMERA.hfov_rad)
+
+
+def test_guide_reads_the_memory_at_the_current_pose() -> None:
+    perception = ScriptedPerception()
+    navigator = navigator_for(perception)
+    _, (x, y) = drive_visible(navigator, perception)
+    perception.goal_visible = False
+    yaw = true_yaw(perception.goal_in_world, x, y)
+    capture = make_obs(x, y, yaw)
+    first = navigator.step(capture)
+    moved = make_obs(x + 10.0, y + 8.0, yaw)
+    later = navigator.guide(moved.world_from_base)
+    expected = true_yaw(navigator.memory.mean, x + 10.0, y + 8.0)
+    assert later.bearing_rad == pytest.approx(expected)
+    assert abs(wrap_angle(later.bearing_rad - first.bearing_rad)) > math.radians(5.0)
+    assert later.stamp_s == first.stamp_s  # same perception result
+
+
+def test_failing_model_degrades_and_is_counted() -> None:
+    perception = ScriptedPerception(fail={"exploration", "goal", "sectors", "parse"})
+    navigator = TaricNavigator(TaricConfig(), perception, CAMERA, np.random.default_rng(0))
+    phrases = navigator.reset("Go to the red library entrance.")
+    assert phrases.goal == "Go to the red library entrance."
+    for i in range(3):
+        guidance = navigator.step(make_obs(0.0, 0.0, 0.3, stamp_s=i))
+        assert not guidance.perception_ok and not guidance.visible
+        assert guidance.mode == "exploration"
+        assert guidance.bearing_rad == pytest.approx(0.3)  # no exploration cue: straight ahead
+    assert navigator.stats.failures == {"parse": 1, "exploration": 3, "goal": 3, "sectors": 3}
+    assert navigator.stats.perception_failures == 10
+
+
+def test_malformed_replies_degrade_and_are_counted() -> None:
+    perception = ScriptedPerception(malformed={"goal", "sectors"}, goal_visible=True)
+    navigator = navigator_for(perception)
+    guidance = navigator.step(make_obs(0.0, 0.0, 0.0))
+    assert not guidance.visible and not guidance.perception_ok
+    assert navigator.stats.failures == {"goal": 1, "sectors": 1}
+    assert navigator.profile.n_updates == 0
+
+
+def test_profile_restarts_when_the_camera_turns_past_a_sector() -> None:
+    perception = ScriptedPerception()
+    navigator = navigator_for(perception)
+    navigator.step(make_obs(0.0, 0.0, 0.0))
+    navigator.step(make_obs(0.0, 0.0, math.radians(5.0)))
+    assert navigator.profile.n_updates == 2
+    navigator.step(make_obs(0.0, 0.0, math.radians(20.0)))
+    assert navigator.profile.n_updates == 1
+
+
+def test_no_cue_extraction_uses_whole_image_and_goal_guess() -> None:
+    perception = ScriptedPerception()
+    navigator = navigator_for(perception, TaricConfig().ablation("no_cue_extraction"))
+    result = navigator.perceive(make_obs(0.0, 0.0, 0.0))
+    assert "exploration" not in perception.calls
+    np.testing.assert_allclose(result.region, [0, 0, 640, 480])
+    guidance = navigator.update(result)
+    assert guidance.mode == "exploration" and not guidance.visible
+    # flat goal map: the guess is the top-left fine tile of the top-left coarse tile, not straight ahead
+    assert guidance.bearing_rad == pytest.approx(CAMERA.relative_angle_of_pixel_column(640.0 / 24))
+
+
+def test_2d_memory_is_stale_under_translation() -> None:
+    readings = {}
+    for kind in ("full", "2d_memory"):
+        perception = ScriptedPerception()
+        navigator = navigator_for(perception, TaricConfig().ablation(kind))
+        _, (x, y) = drive_visible(navigator, perception)
+        perception.goal_visible = False
+        last_seen = true_yaw(perception.goal_in_world, x, y)
+        guidance = navigator.step(make_obs(x + 15.0, y + 25.0, last_seen))
+        readings[kind] = (guidance, last_seen, true_yaw(perception.goal_in_world, x + 15.0, y + 25.0))
+    guidance_2d, last_seen, truth = readings["2d_memory"]
+    assert guidance_2d.mode == "memory" and guidance_2d.memory_mean is None
+    assert guidance_2d.cone_half_angle_rad == pytest.approx(math.radians(15.0))
+    assert abs(wrap_angle(guidance_2d.bearing_rad - last_seen)) < math.radians(3.0)  # stale
+    guidance_3d, _, _ = readings["full"]
+    assert abs(wrap_angle(guidance_3d.bearing_rad - truth)) < abs(wrap_angle(guidance_2d.bearing_rad - truth))
+
+
+def test_same_seed_same_guidance() -> None:
+    def run(seed: int) -> list[float]:
+        perception = ScriptedPerception()
+        navigator = navigator_for(perception, seed=seed)
+        drive_visible(navigator, perception)
+        return list(navigator.memory.mean)
+
+    assert run(7) == run(7)
+
+
+def test_bad_use_raises() -> None:
+    perception = ScriptedPerception()
+    navigator = TaricNavigator(TaricConfig(), perception, CAMERA, np.random.default_rng(0))
+    with pytest.raises(RuntimeError, match="reset"):
+        navigator.step(make_obs(0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="instruction"):
+        navigator.reset("   ")
+    navigator.reset("Go to the red library entrance.")
+    with pytest.raises(RuntimeError, match="update"):
+        navigator.guide(make_obs(0.0, 0.0, 0.0).world_from_base)
+    other = PinholeCamera.from_hfov(320, 240, math.radians(90.0))
+    with pytest.raises(ValueError, match="camera"):
+        navigator.step(make_obs(0.0, 0.0, 0.0, camera=other))
+    with pytest.raises(TypeError, match="rng"):
+        TaricNavigator(TaricConfig(), perception, CAMERA, rng=0)  # type: ignore[arg-type]
+    navigator.step(make_obs(0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="world_from_base"):
+        navigator.guide(np.full((4, 4), np.nan))
+
+
+def test_camera_yaw_of_fixture_is_level() -> None:
+    assert camera_yaw(make_obs(0.0, 0.0, 0.7).world_from_cam) == pytest.approx(0.7)

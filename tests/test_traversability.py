@@ -1,0 +1,134 @@
+import math
+
+import numpy as np
+import pytest
+
+from taric.config import TraversabilityConfig
+from taric.geometry import PinholeCamera
+from taric.traversability import (
+    TraversabilityProfile,
+    ground_bearing,
+    sector_centers_rad,
+    sector_columns_px,
+    sector_edges_rad,
+    sector_index,
+)
+
+HFOV = math.radians(90.0)
+CENTERS = sector_centers_rad(HFOV, 10)
+
+
+def test_sector_centers_leftmost_first_equal_widths() -> None:
+    np.testing.assert_allclose(np.degrees(CENTERS), np.arange(40.5, -45.0, -9.0))
+    np.testing.assert_allclose(np.diff(sector_edges_rad(HFOV, 10)), -HFOV / 10)
+
+
+def test_sector_index() -> None:
+    assert sector_index(math.radians(44.0), HFOV, 10) == 0
+    assert sector_index(math.radians(-44.0), HFOV, 10) == 9
+    assert sector_index(0.001, HFOV, 10) == 4
+    assert sector_index(math.radians(46.0), HFOV, 10) is None
+    for i, center in enumerate(CENTERS):
+        assert sector_index(center, HFOV, 10) == i
+
+
+def test_sector_columns_cover_the_image_in_order() -> None:
+    camera = PinholeCamera.from_hfov(640, 480, HFOV)
+    columns = sector_columns_px(camera, 10)
+    assert columns[0, 0] == pytest.approx(0.0)
+    assert columns[-1, 1] == pytest.approx(640.0)
+    np.testing.assert_allclose(columns[1:, 0], columns[:-1, 1])
+    widths = columns[:, 1] - columns[:, 0]
+    assert widths[4] < widths[0]  # equal angles: centre sectors are narrower in pixels
+    np.testing.assert_allclose(widths, widths[::-1])
+
+
+def test_ema_and_std_known_answer() -> None:
+    profile = TraversabilityProfile(3, TraversabilityConfig(n_sectors=3, beta=0.5, std_window=2))
+    profile.update([1.0, 0.0, 0.5])
+    np.testing.assert_allclose(profile.mean, [1.0, 0.0, 0.5])
+    np.testing.assert_allclose(profile.std, 0.0)
+    profile.update([0.0, 1.0, 0.5])
+    np.testing.assert_allclose(profile.mean, [0.5, 0.5, 0.5])
+    np.testing.assert_allclose(profile.std, [0.5, 0.5, 0.0])
+    profile.update([0.0, 1.0, 0.5])  # window of 2: the first vector has left it
+    np.testing.assert_allclose(profile.mean, [0.25, 0.75, 0.5])
+    np.testing.assert_allclose(profile.std, 0.0)
+
+
+def test_traversable_mask_is_risk_aware() -> None:
+    config = TraversabilityConfig(n_sectors=2, tau_trav=0.7, lam=1.0)
+    profile = TraversabilityProfile(2, config)
+    assert not profile.traversable_mask().any()  # nothing known yet
+    profile.update([0.8, 1.0])
+    profile.update([0.8, 0.6])
+    # sector 0: mu 0.8, sigma 0 -> traversable; sector 1: mu 0.8, sigma 0.2 -> 0.6 < 0.7
+    np.testing.assert_array_equal(profile.traversable_mask(), [True, False])
+    np.testing.assert_array_equal(profile.traversable_mask(lam=0.0), [True, True])
+    np.testing.assert_array_equal(profile.traversable_mask(tau_trav=0.5), [True, True])
+    profile.reset()
+    assert profile.n_updates == 0 and not profile.traversable_mask().any()
+
+
+@pytest.mark.parametrize(
+    ("scores", "match"),
+    [
+        ([0.5] * 9, "shape"),
+        ([0.5] * 9 + [1.2], r"\[0, 1\]"),
+        ([0.5] * 9 + [math.nan], "finite"),
+        (["a"] * 10, "numeric"),
+    ],
+)
+def test_update_rejects_bad_scores(scores, match) -> None:
+    profile = TraversabilityProfile(10, TraversabilityConfig())
+    with pytest.raises(ValueError, match=match):
+        profile.update(scores)
+
+
+def test_profile_rejects_mismatched_config() -> None:
+    with pytest.raises(ValueError, match="n_sectors"):
+        TraversabilityProfile(8, TraversabilityConfig(n_sectors=10))
+
+
+def test_ground_keeps_traversable_bearing() -> None:
+    mask = np.ones(10, dtype=bool)
+    assert ground_bearing(0.123, CENTERS, mask) == 0.123
+
+
+def test_ground_snaps_to_closest_traversable_sector() -> None:
+    mask = np.zeros(10, dtype=bool)
+    mask[[1, 7]] = True  # centres 31.5 and -22.5 deg
+    assert ground_bearing(math.radians(-2.0), CENTERS, mask) == pytest.approx(math.radians(-22.5))
+    assert ground_bearing(math.radians(20.0), CENTERS, mask) == pytest.approx(math.radians(31.5))
+
+
+def test_ground_tie_goes_to_sector_nearer_straight_ahead() -> None:
+    mask = np.zeros(10, dtype=bool)
+    mask[[2, 4]] = True  # 22.5 and 4.5 deg; bearing 13.5 is 9 deg from each
+    assert ground_bearing(math.radians(13.5), CENTERS, mask) == pytest.approx(math.radians(4.5))
+
+
+def test_ground_within_cone_and_none_when_nothing_qualifies() -> None:
+    mask = np.zeros(10, dtype=bool)
+    mask[9] = True  # -40.5 deg
+    bearing = math.radians(0.0)
+    assert ground_bearing(bearing, CENTERS, mask, cone_half_angle_rad=math.radians(15.0)) is None
+    assert ground_bearing(bearing, CENTERS, mask, cone_half_angle_rad=math.radians(45.0)) == pytest.approx(
+        math.radians(-40.5)
+    )
+    assert ground_bearing(bearing, CENTERS, np.zeros(10, dtype=bool)) is None
+
+
+def test_ground_out_of_view_bearing_snaps_to_nearest_edge() -> None:
+    mask = np.ones(10, dtype=bool)
+    assert ground_bearing(math.radians(80.0), CENTERS, mask) == pytest.approx(math.radians(40.5))
+    assert ground_bearing(math.radians(-170.0), CENTERS, mask) == pytest.approx(math.radians(-40.5))
+
+
+def test_ground_validates() -> None:
+    with pytest.raises(ValueError, match="equal length"):
+        ground_bearing(0.0, CENTERS, np.ones(9, dtype=bool))
+    with pytest.raises(ValueError, match="bearing_rad"):
+        ground_bearing(math.nan, CENTERS, np.ones(10, dtype=bool))
+    with pytest.raises(ValueError, match="cone_half_angle_rad"):
+        ground_bearing(0.0, CENTERS, np.ones(10, dtype=bool), cone_half_angle_rad=-0.1)

@@ -36,6 +36,8 @@ BASE_FROM_OPTICAL: NDArray[np.float64] = np.array(
 BASE_FROM_OPTICAL.setflags(write=False)
 
 _ROTATION_TOL = 1e-6
+_EYE3 = np.eye(3)
+_EYE3.setflags(write=False)
 
 
 def wrap_angle(angle_rad: ArrayLike) -> NDArray[np.float64] | float:
@@ -53,12 +55,14 @@ def check_pose(pose: ArrayLike, name: str = "pose") -> NDArray[np.float64]:
     matrix = np.asarray(pose, dtype=np.float64)
     if matrix.shape != (4, 4):
         raise ValueError(f"{name} must be a 4x4 matrix, actual shape: {matrix.shape}")
-    if not np.all(np.isfinite(matrix)):
+    if not math.isfinite(float(matrix.sum())):
         raise ValueError(f"{name} must be finite, actual value:\n{matrix}")
     rotation = matrix[:3, :3]
-    if not np.allclose(rotation.T @ rotation, np.eye(3), atol=_ROTATION_TOL) or np.linalg.det(rotation) < 0.0:
+    gram_error = float(np.abs(rotation.T @ rotation - _EYE3).max())
+    determinant = float(np.dot(np.cross(rotation[0], rotation[1]), rotation[2]))
+    if gram_error > _ROTATION_TOL or determinant < 0.0:
         raise ValueError(f"{name} must have a rotation block (orthonormal, det +1), actual:\n{rotation}")
-    if not np.allclose(matrix[3], (0.0, 0.0, 0.0, 1.0)):
+    if matrix[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
         raise ValueError(f"{name} bottom row must be (0, 0, 0, 1), actual value: {matrix[3]}")
     return matrix
 

@@ -215,23 +215,6 @@ class _Ray:
     dir_in_world: NDArray[np.float64]  # unit ray through focus_px
 
 
-def _check_world_from_cam(world_from_cam: ArrayLike) -> NDArray[np.float64]:
-    """check_pose's validation with a fast accept path (check_pose itself costs ~30 us).
-
-    The fast path accepts a strict subset of what check_pose accepts; anything else goes to
-    check_pose, which raises its ValueError (naming ``world_from_cam``) or accepts.
-    """
-    pose = np.asarray(world_from_cam, dtype=np.float64)
-    if pose.shape == (4, 4):
-        r = pose[:3, :3]
-        gram_err = np.abs(r.T @ r - _EYE3).max()  # NaN for non-finite entries: fails below
-        det = float(np.dot(np.cross(r[0], r[1]), r[2]))
-        finite = math.isfinite(float(pose[:3, 3].sum()))
-        if gram_err <= 1e-7 and det > 0.0 and finite and pose[3].tolist() == [0.0, 0.0, 0.0, 1.0]:
-            return pose
-    return check_pose(pose, "world_from_cam")
-
-
 class ParticleCueMemory:
     """The paper's world-aligned 3D particle cue memory (paper Sec. III-B).
 
@@ -357,7 +340,7 @@ class ParticleCueMemory:
         while only buffering). Raises ValueError naming ``focus_px`` or ``world_from_cam``.
         """
         focus = _vector(focus_px, 2, "focus_px")
-        pose = _check_world_from_cam(world_from_cam)
+        pose = check_pose(world_from_cam, "world_from_cam")
         self.n_observations += 1
         rotation, origin = pose[:3, :3], pose[:3, 3]
         if self._particles is not None:

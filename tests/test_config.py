@@ -66,6 +66,8 @@ def test_configs_are_frozen_and_keyword_only() -> None:
         (lambda: MemoryConfig(n_particles=1), "n_particles"),
         (lambda: MemoryConfig(bootstrap="magic"), "bootstrap"),
         (lambda: MemoryConfig(sigma_obs_px=0.0), "sigma_obs_px"),
+        (lambda: MemoryConfig(reinit_after=-1), "reinit_after"),
+        (lambda: MemoryConfig(reinit_gate_sigmas=0.0), "reinit_gate_sigmas"),
         (lambda: MemoryConfig(theta_min_rad=1.0, theta_max_rad=0.5), "theta_min_rad"),
     ],
 )

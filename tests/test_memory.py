@@ -332,7 +332,7 @@ def test_weights_stay_normalised_and_finite(config: MemoryConfig) -> None:
             assert np.all(np.isfinite(memory.particles))
 
 
-@pytest.mark.parametrize("config", [MemoryConfig(), PAPER], ids=["robust", "paper"])
+@pytest.mark.parametrize("config", [MemoryConfig(reinit_after=0), PAPER], ids=["robust", "paper"])
 def test_all_zero_likelihood_keeps_the_belief_finite(config: MemoryConfig) -> None:
     memory, goal = initialised_memory(config)
     pose = looking_at(np.array([12.0, 0.0, 1.0]), goal)
@@ -342,6 +342,29 @@ def test_all_zero_likelihood_keeps_the_belief_finite(config: MemoryConfig) -> No
     assert np.all(np.isfinite(memory.weights)) and np.all(np.isfinite(memory.particles))
     assert np.all(np.isfinite(memory.mean)) and math.isfinite(memory.uncertainty)
     assert memory.uncertainty >= 0.0
+
+
+def test_robust_memory_restarts_after_unexplained_observations() -> None:
+    memory, goal = initialised_memory()
+    moved_goal = goal + np.array([30.0, 25.0, 0.0])  # e.g. the belief was a distractor's
+    rng = np.random.default_rng(5)
+    xs = np.arange(12.0, 40.0)
+    for i, x in enumerate(xs):
+        pose = looking_at(np.array([x, 0.0, 1.0]), moved_goal)
+        memory.observe(focus_of(moved_goal, pose) + rng.normal(0.0, 2.0, 2), pose)
+        if i == memory.config.reinit_after - 2:
+            assert memory.n_reinits == 0  # not after fewer than reinit_after misses
+    assert memory.n_reinits == 1
+    assert memory.initialized
+    assert np.linalg.norm(memory.mean - moved_goal) < 1.0
+
+
+def test_unexplained_observations_do_not_restart_the_paper_memory() -> None:
+    memory, goal = initialised_memory(PAPER)
+    pose = looking_at(np.array([12.0, 0.0, 1.0]), goal)
+    for _ in range(5):
+        memory.observe(np.array([1e7, 1e7]), pose)
+    assert memory.n_reinits == 0 and memory.initialized
 
 
 def test_all_particles_behind_the_camera_leave_the_weights_unchanged() -> None:

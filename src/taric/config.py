@@ -157,6 +157,13 @@ class MemoryConfig:
     max_range_m: float = 1500.0
     """Robust preset: the farthest a goal may be; triangulations beyond it are not used, and
     neither the initial cloud nor the resampling jitter places particles farther along a ray."""
+    reinit_after: int = 3
+    """Robust preset: restart the bootstrap after this many consecutive visible observations that
+    no particle explains (none in front of the camera within ``reinit_gate_sigmas`` sigma_obs of
+    o_t); the inconsistent rays seed the new bootstrap. 0 disables it. Project extension: the
+    paper's filter, with 0.1 m diffusion, cannot leave a wrong belief (paper failure mode 2)."""
+    reinit_gate_sigmas: float = 5.0
+    """Robust preset: reprojection distance, in sigma_obs, beyond which a particle does not explain o_t."""
     theta_min_rad: float = math.radians(15.0)
     """Cone half-angle at zero uncertainty."""
     theta_max_rad: float = math.radians(60.0)
@@ -187,6 +194,14 @@ class MemoryConfig:
         _require(
             0.0 < self.ess_fraction <= 1.0,
             f"ess_fraction must be in (0, 1], actual value: {self.ess_fraction}",
+        )
+        _require(
+            isinstance(self.reinit_after, int) and self.reinit_after >= 0,
+            f"reinit_after must be an int >= 0, actual value: {self.reinit_after!r}",
+        )
+        _require(
+            self.reinit_gate_sigmas > 0.0,
+            f"reinit_gate_sigmas must be > 0, actual value: {self.reinit_gate_sigmas}",
         )
         _require(
             self.max_buffered_rays >= 2,

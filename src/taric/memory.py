@@ -70,6 +70,12 @@ What it does:
    initial particles that happened to lie near the posterior, often metres off along the ray,
    and then looks confident. Jitter in world xyz helps close by but not for far goals, whose
    fan-shaped posterior a world-frame Gaussian kernel fits badly.
+6. Restart (robust preset only): when ``reinit_after`` consecutive visible observations are
+   explained by no particle (none in front of the camera reprojects within
+   ``reinit_gate_sigmas`` sigma_obs of o_t), the belief is dropped and the bootstrap restarts
+   from those observations. Why: a belief seeded on a distractor, or left behind by odometry
+   drift (paper failure mode 2), cannot move with 0.1 m diffusion, and every later view of the
+   real goal would be ignored. One or two outliers in a row do not restart it.
 
 Measured (M = 200, 640x480, 90 deg hfov; final position error, worst bearing error seen from
 the last camera, and err^2 / c with c the reported uncertainty), tests/test_memory.py:
@@ -246,6 +252,7 @@ class ParticleCueMemory:
         self._principal = np.array([camera.cx, camera.cy])
         # Silverman's rule for a Gaussian kernel in d = 3: h = (4 / (M (d + 2)))^(1 / (d + 4)).
         self._bandwidth = (4.0 / (config.n_particles * 5.0)) ** (1.0 / 7.0)
+        self._reinit_gate_px2 = (config.reinit_gate_sigmas * sigma_obs_px) ** 2
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -256,9 +263,11 @@ class ParticleCueMemory:
         self._log_w: NDArray[np.float64] | None = None
         self._w: NDArray[np.float64] | None = None
         self._readout: tuple[NDArray[np.float64], float] | None = None
+        self._unexplained: list[_Ray] = []
         self.n_observations = 0
         self.n_updates = 0
         self.n_resamples = 0
+        self.n_reinits = 0
 
     @property
     def config(self) -> MemoryConfig:
@@ -344,18 +353,49 @@ class ParticleCueMemory:
         self.n_observations += 1
         rotation, origin = pose[:3, :3], pose[:3, 3]
         if self._particles is not None:
-            self._update(focus, rotation, origin)
+            explained = self._update(focus, rotation, origin)
+            if self._config.bootstrap == "robust" and self._config.reinit_after > 0:
+                self._track_consistency(explained, focus, rotation, origin)
             return True
-        ray_in_cam = self._camera.pixel_to_ray(focus)
-        ray = _Ray(focus, rotation.copy(), origin.copy(), rotation @ ray_in_cam)
+        ray = self._ray(focus, rotation, origin)
         if self._config.bootstrap == "paper":
             return self._bootstrap_paper(ray)
         return self._bootstrap_robust(ray)
 
+    def _ray(
+        self, focus: NDArray[np.float64], rotation: NDArray[np.float64], origin: NDArray[np.float64]
+    ) -> _Ray:
+        return _Ray(focus, rotation.copy(), origin.copy(), rotation @ self._camera.pixel_to_ray(focus))
+
+    def _track_consistency(
+        self,
+        explained: bool,
+        focus: NDArray[np.float64],
+        rotation: NDArray[np.float64],
+        origin: NDArray[np.float64],
+    ) -> None:
+        """Restart the bootstrap after ``reinit_after`` consecutive unexplained observations (robust)."""
+        if explained:
+            self._unexplained.clear()
+            return
+        self._unexplained.append(self._ray(focus, rotation, origin))
+        if len(self._unexplained) < self._config.reinit_after:
+            return
+        rays = self._unexplained
+        self._particles = self._log_w = self._w = self._readout = None
+        self._unexplained = []
+        self._buffer.clear()
+        self._buffer.extend(rays[:-1])
+        self.n_reinits += 1
+        self._bootstrap_robust(rays[-1])
+
     def _update(
         self, focus: NDArray[np.float64], rotation: NDArray[np.float64], origin: NDArray[np.float64]
-    ) -> None:
-        """Diffuse, reweight by the reprojection likelihood (paper Eq. (4)), resample if ESS is low."""
+    ) -> bool:
+        """Diffuse, reweight by the reprojection likelihood (paper Eq. (4)), resample if ESS is low.
+
+        Returns whether any particle in front of the camera reprojects within the reinit gate.
+        """
         assert self._particles is not None and self._log_w is not None
         particles, config = self._particles, self._config
         if config.sigma_proc_m > 0.0:
@@ -367,6 +407,7 @@ class ParticleCueMemory:
         pixels = points_in_cam[:, :2] / safe_z[:, None] * self._intrinsics + self._principal
         residual = pixels - focus
         err2 = np.einsum("ij,ij->i", residual, residual)
+        explained = bool(np.any(in_front & (err2 <= self._reinit_gate_px2)))
         if not in_front.all():
             worst_in_front = float(err2[in_front].max()) if in_front.any() else 0.0
             err2[~in_front] = max(self._diag2_px2, worst_in_front)
@@ -388,6 +429,7 @@ class ParticleCueMemory:
             log_w = np.log(w)
             self.n_resamples += 1
         self._log_w, self._w, self._readout = log_w, w, None
+        return explained
 
     def _regularize(
         self,

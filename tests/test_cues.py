@@ -142,12 +142,27 @@ def test_goal_cue_flat_map_is_not_visible() -> None:
     assert cue.ratio == pytest.approx(1.0, abs=0.1)
 
 
-def test_visibility_gate_threshold() -> None:
-    s2, s4, s8 = single_peak_pyramid(0, peak=0.3, background=0.2)
-    cue = goal_cue(s2, s4, s8, [0.0, 0.0, 640.0, 480.0], CueConfig())
-    assert cue.visible == (cue.ratio > 1.5)
-    strict = goal_cue(s2, s4, s8, [0.0, 0.0, 640.0, 480.0], CueConfig(tau_vis=cue.ratio + 0.01))
-    assert not strict.visible
+def test_visibility_gate_threshold_known_answers() -> None:
+    # Only the coarse level differs between tiles. Mid and fine flat at 0.1: each fused mid cell is
+    # 0.1 + 1.0 * (0.1 + 0.1) = 0.3 (std 0, gain 1), each fused coarse cell s + 1.0 * 0.3. With one
+    # coarse cell at p and five at 0: r = (p + 0.3) / ((p + 6 * 0.3) / 6), and r = 1.5 at p = 0.2.
+    flat_mid, flat_fine = np.full(24, 0.1), np.full(96, 0.1)
+    region = [0.0, 0.0, 640.0, 480.0]
+
+    def ratio_for(p: float) -> float:
+        coarse = np.zeros(6)
+        coarse[4] = p
+        return goal_cue(coarse, flat_mid, flat_fine, region, CueConfig()).ratio
+
+    p_star = 0.2
+    assert ratio_for(p_star) == pytest.approx(1.5, rel=1e-5)
+    below = goal_cue(np.eye(6)[4] * (p_star - 0.01), flat_mid, flat_fine, region, CueConfig())
+    above = goal_cue(np.eye(6)[4] * (p_star + 0.01), flat_mid, flat_fine, region, CueConfig())
+    assert not below.visible and below.focus_px is None
+    assert above.visible and above.focus_px is not None
+    assert not goal_cue(
+        np.eye(6)[4] * (p_star + 0.01), flat_mid, flat_fine, region, CueConfig(tau_vis=2.0)
+    ).visible
 
 
 def test_pixel_bearing_world_yaw() -> None:

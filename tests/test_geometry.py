@@ -32,6 +32,18 @@ def camera() -> PinholeCamera:
     return PinholeCamera.from_hfov(640, 480, math.radians(90.0))
 
 
+def test_positional_construction() -> None:
+    camera = PinholeCamera(640, 480, 320.0, 310.0, 321.0, 239.0)
+    assert (camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy) == (
+        640,
+        480,
+        320,
+        310,
+        321,
+        239,
+    )
+
+
 def test_from_hfov_known_intrinsics(camera: PinholeCamera) -> None:
     assert camera.fx == pytest.approx(320.0)
     assert camera.fy == pytest.approx(320.0)

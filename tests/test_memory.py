@@ -89,6 +89,12 @@ def test_triangulate_two_rays_through_a_point_recover_it(seed: int) -> None:
     np.testing.assert_allclose(result, point, atol=1e-9)
 
 
+@pytest.mark.parametrize("scale", [1e-200, 1e-8, 1.0, 1e8, 1e200])
+def test_triangulate_does_not_depend_on_direction_length(scale: float) -> None:
+    point = triangulate_midpoint([0.0, 0.0, 0.0], [scale, scale, 0.0], [10.0, 0.0, 0.0], [-scale, scale, 0.0])
+    np.testing.assert_allclose(point, [5.0, 5.0, 0.0], atol=1e-9)
+
+
 def test_triangulate_skew_rays_give_midpoint_of_common_perpendicular() -> None:
     # Ray a: (t, 0, 0). Ray b: (2, s - 1, 1). Closest points t = 2 -> (2, 0, 0), s = 1 -> (2, 0, 1).
     result = triangulate_midpoint([0, 0, 0], [3, 0, 0], [2, -1, 1], [0, 0.5, 0])
@@ -356,7 +362,22 @@ def test_robust_memory_restarts_after_unexplained_observations() -> None:
             assert memory.n_reinits == 0  # not after fewer than reinit_after misses
     assert memory.n_reinits == 1
     assert memory.initialized
-    assert np.linalg.norm(memory.mean - moved_goal) < 1.0
+    assert np.linalg.norm(memory.mean - moved_goal) < 1.5  # 45 m away
+
+
+def test_a_distractor_seen_from_one_spot_does_not_wipe_the_belief() -> None:
+    memory, goal = initialised_memory()
+    before = memory.mean
+    distractor = goal + np.array([20.0, -15.0, 0.0])
+    pose = looking_at(np.array([12.0, 0.0, 1.0]), distractor)
+    for _ in range(6):  # the robot stands still (no baseline) staring at a distractor
+        assert memory.observe(focus_of(distractor, pose), pose) is False
+    assert memory.initialized and memory.n_reinits == 0 and memory.n_outliers == 6
+    np.testing.assert_allclose(memory.mean, before, atol=1.0)  # only the 0.1 m diffusion moved it
+    # one view that the belief explains clears the outliers
+    good = looking_at(np.array([12.0, 0.0, 1.0]), goal)
+    assert memory.observe(focus_of(goal, good), good) is True
+    assert memory.n_outliers == 0
 
 
 def test_unexplained_observations_do_not_restart_the_paper_memory() -> None:
@@ -367,11 +388,13 @@ def test_unexplained_observations_do_not_restart_the_paper_memory() -> None:
     assert memory.n_reinits == 0 and memory.initialized
 
 
-def test_all_particles_behind_the_camera_leave_the_weights_unchanged() -> None:
-    memory, goal = initialised_memory(MemoryConfig(ess_fraction=1e-6))
+@pytest.mark.parametrize("bootstrap", ["robust", "paper"])
+def test_all_particles_behind_the_camera_leave_the_weights_unchanged(bootstrap: str) -> None:
+    memory, goal = initialised_memory(MemoryConfig(ess_fraction=1e-6, bootstrap=bootstrap))
     before = memory.weights
     away = looking_at(np.array([12.0, 0.0, 1.0]), goal, yaw_offset_rad=math.pi)
-    assert memory.observe(np.array([320.0, 240.0]), away)
+    # robust: an outlier, kept aside; paper: an update whose likelihood is flat
+    assert memory.observe(np.array([320.0, 240.0]), away) is (bootstrap == "paper")
     np.testing.assert_allclose(memory.weights, before, rtol=1e-9)
 
 
@@ -480,7 +503,7 @@ def test_observe_rejects_bad_pose(initialised: bool, pose) -> None:
 
 def test_observe_accepts_a_pose_within_check_pose_tolerance() -> None:
     pose = world_from_cam(0.0, 0.0, 1.0, 0.3)
-    pose[:3, :3] *= 1.0 + 3e-7  # outside the fast path, inside check_pose's tolerance
+    pose[:3, :3] *= 1.0 + 3e-7  # not exactly orthonormal, inside check_pose's tolerance
     assert make_memory().observe(np.array([320.0, 240.0]), pose) is False
 
 

@@ -166,6 +166,59 @@ def test_profile_restarts_when_the_camera_turns_past_a_sector() -> None:
     assert navigator.profile.n_updates == 2
     navigator.step(make_obs(0.0, 0.0, math.radians(20.0)))
     assert navigator.profile.n_updates == 1
+    # small turns add up: measured from where the history began, not step to step
+    for step, yaw_deg in enumerate((25.0, 28.0), start=2):
+        navigator.step(make_obs(0.0, 0.0, math.radians(yaw_deg)))
+        assert navigator.profile.n_updates == step
+    navigator.step(make_obs(0.0, 0.0, math.radians(31.0)))
+    assert navigator.profile.n_updates == 1
+
+
+def test_failed_sector_scores_never_ground_in_a_turned_frame() -> None:
+    perception = ScriptedPerception(sector_scores=np.array([0.9] * 3 + [0.1] * 7))
+    navigator = navigator_for(perception)
+    guidance = navigator.step(make_obs(0.0, 0.0, 0.0))
+    assert guidance.heading_rad == pytest.approx(CENTERS[2])
+    perception.fail = {"sectors"}
+    guidance = navigator.step(make_obs(0.0, 0.0, math.radians(90.0)))
+    assert not guidance.traversable.any()  # the old mask described directions 90 deg away
+    assert guidance.heading_rad is None and guidance.turn_in_place
+    same_view = navigator_for(ScriptedPerception(sector_scores=np.array([0.9] * 3 + [0.1] * 7)))
+    same_view.step(make_obs(0.0, 0.0, 0.0))
+    same_view.perception.fail = {"sectors"}
+    guidance = same_view.step(make_obs(0.0, 0.0, math.radians(2.0)))
+    assert guidance.traversable[:3].all()  # a small turn keeps the recent evidence
+
+
+def test_vertical_camera_is_rejected_at_the_boundary() -> None:
+    navigator = navigator_for(ScriptedPerception())
+    obs = make_obs(0.0, 0.0, 0.0)
+    down = obs.world_from_cam.copy()
+    down[:3, :3] = np.diag([1.0, -1.0, -1.0])  # optical z points down
+    looking_down = type(obs)(
+        rgb=obs.rgb, stamp_s=0.0, camera=obs.camera, world_from_cam=down, world_from_base=obs.world_from_base
+    )
+    with pytest.raises(ValueError, match="vertical"):
+        navigator.step(looking_down)
+
+
+def test_tilted_camera_bearings_use_the_ground_plane() -> None:
+    perception = ScriptedPerception(goal_in_world=np.array([30.0, 10.0, 0.0]), goal_visible=True)
+    navigator = navigator_for(perception)
+    obs = make_obs(0.0, 0.0, 0.0)
+    pitch = np.eye(4)
+    c, s = math.cos(0.3), math.sin(0.3)
+    pitch[:3, :3] = [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]  # pitched down about optical x
+    tilted = type(obs)(
+        rgb=obs.rgb,
+        stamp_s=0.0,
+        camera=obs.camera,
+        world_from_cam=obs.world_from_cam @ pitch,
+        world_from_base=obs.world_from_base,
+    )
+    guidance = navigator.step(tilted)
+    assert guidance.visible
+    assert abs(wrap_angle(guidance.bearing_rad - math.atan2(10.0, 30.0))) < math.radians(4.0)
 
 
 def test_no_cue_extraction_uses_whole_image_and_goal_guess() -> None:

@@ -125,6 +125,19 @@ def test_ground_out_of_view_bearing_snaps_to_nearest_edge() -> None:
     assert ground_bearing(math.radians(-170.0), CENTERS, mask) == pytest.approx(math.radians(-40.5))
 
 
+def test_ground_single_sector_needs_its_width() -> None:
+    assert ground_bearing(0.1, [0.0], [True], sector_width_rad=HFOV) == 0.1
+    assert ground_bearing(math.radians(170.0), [0.0], [True], sector_width_rad=HFOV) == 0.0
+    with pytest.raises(ValueError, match="sector_width_rad"):
+        ground_bearing(0.1, [0.0], [True])
+
+
+def test_ground_mask_must_be_boolean() -> None:
+    assert ground_bearing(0.0, CENTERS, np.ones(10, dtype=int)) == 0.0
+    with pytest.raises(ValueError, match="traversable must be booleans"):
+        ground_bearing(0.0, CENTERS, np.full(10, 0.3))
+
+
 def test_ground_validates() -> None:
     with pytest.raises(ValueError, match="equal length"):
         ground_bearing(0.0, CENTERS, np.ones(9, dtype=bool))

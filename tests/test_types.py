@@ -39,6 +39,21 @@ def test_observation_validates_image_and_poses() -> None:
         Observation(**{**kwargs, "camera": "640x480"})
 
 
+def test_observation_owns_its_poses() -> None:
+    buffer = make_obs(1.0, 2.0, 0.3).world_from_cam.copy()
+    obs = Observation(
+        rgb=np.zeros((480, 640, 3), dtype=np.uint8),
+        stamp_s=0.0,
+        camera=CAMERA,
+        world_from_cam=buffer,
+        world_from_base=np.eye(4),
+    )
+    buffer[:3, 3] = 99.0  # a runtime reusing its pose buffer must not rewrite the capture pose
+    assert obs.world_from_cam[0, 3] == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="read-only"):
+        obs.world_from_cam[0, 3] = 5.0
+
+
 @pytest.mark.parametrize(
     ("scores", "match"),
     [

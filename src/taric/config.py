@@ -97,8 +97,9 @@ class TraversabilityConfig:
     sector i (the paper says "recent scores"). Five updates at 0.3-0.5 Hz span 10-17 s."""
     reset_yaw_rad: float | None = None
     """Project decision: a sector's history describes one direction only while the camera keeps
-    it; when the camera turned more than this between two sector updates the profile restarts.
-    ``None`` means one sector width (hfov / N)."""
+    it; once the camera has turned more than this from the yaw where the history began, the
+    profile restarts (also on a step whose sector scores failed). ``None`` means one sector
+    width (hfov / N)."""
     grounding: bool = True
     """Ablation "w/o Trav. Grounding" when False: semantic bearings are used directly as headings."""
 
@@ -158,10 +159,11 @@ class MemoryConfig:
     """Robust preset: the farthest a goal may be; triangulations beyond it are not used, and
     neither the initial cloud nor the resampling jitter places particles farther along a ray."""
     reinit_after: int = 3
-    """Robust preset: restart the bootstrap after this many consecutive visible observations that
-    no particle explains (none in front of the camera within ``reinit_gate_sigmas`` sigma_obs of
-    o_t); the inconsistent rays seed the new bootstrap. 0 disables it. Project extension: the
-    paper's filter, with 0.1 m diffusion, cannot leave a wrong belief (paper failure mode 2)."""
+    """Robust preset: visible observations that no particle explains (none in front of the camera
+    within ``reinit_gate_sigmas`` sigma_obs of o_t) are outliers and leave the weights alone; once
+    this many consecutive outliers bootstrap a new belief, it replaces the old one. 0 disables
+    gating and restarts. Project extension: the paper's filter, with 0.1 m diffusion, cannot
+    leave a wrong belief (paper failure mode 2)."""
     reinit_gate_sigmas: float = 5.0
     """Robust preset: reprojection distance, in sigma_obs, beyond which a particle does not explain o_t."""
     theta_min_rad: float = math.radians(15.0)

@@ -123,7 +123,7 @@ def camera_yaw(world_from_cam: ArrayLike) -> float:
     return math.atan2(forward_y, forward_x)
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(frozen=True)
 class PinholeCamera:
     """Ideal pinhole camera in the optical frame (z forward, x right, y down), pixels (u, v)."""
 

@@ -70,12 +70,14 @@ What it does:
    initial particles that happened to lie near the posterior, often metres off along the ray,
    and then looks confident. Jitter in world xyz helps close by but not for far goals, whose
    fan-shaped posterior a world-frame Gaussian kernel fits badly.
-6. Restart (robust preset only): when ``reinit_after`` consecutive visible observations are
-   explained by no particle (none in front of the camera reprojects within
-   ``reinit_gate_sigmas`` sigma_obs of o_t), the belief is dropped and the bootstrap restarts
-   from those observations. Why: a belief seeded on a distractor, or left behind by odometry
-   drift (paper failure mode 2), cannot move with 0.1 m diffusion, and every later view of the
-   real goal would be ignored. One or two outliers in a row do not restart it.
+6. Outlier gating and restart (robust preset only). A visible observation that no particle
+   explains (none in front of the camera reprojects within ``reinit_gate_sigmas`` sigma_obs of
+   o_t) is an outlier: it leaves the weights alone and is kept aside. Once ``reinit_after``
+   consecutive outliers hold a pair that bootstraps (as in step 2, with baseline and parallax),
+   they replace the belief; until then the old belief stays, so a distractor glimpsed from
+   one spot, or a robot turning in place, cannot wipe it. One explained view clears the outliers.
+   Why: a belief seeded on a distractor, or left behind by odometry drift (paper failure mode
+   2), cannot move with 0.1 m diffusion, and every later view of the real goal would be ignored.
 
 Measured (M = 200, 640x480, 90 deg hfov; final position error, worst bearing error seen from
 the last camera, and err^2 / c with c the reported uncertainty), tests/test_memory.py:
@@ -141,6 +143,11 @@ def _vector(value: ArrayLike, size: int, name: str) -> NDArray[np.float64]:
     return array
 
 
+def _unit(direction: NDArray[np.float64]) -> NDArray[np.float64]:
+    scaled = direction / np.abs(direction).max()  # first to O(1): no overflow or underflow in the norm
+    return scaled / np.linalg.norm(scaled)
+
+
 def triangulate_midpoint(
     origin_a: ArrayLike, dir_a: ArrayLike, origin_b: ArrayLike, dir_b: ArrayLike
 ) -> NDArray[np.float64] | None:
@@ -156,6 +163,7 @@ def triangulate_midpoint(
     for name, direction in (("dir_a", da), ("dir_b", db)):
         if not np.any(direction):
             raise ValueError(f"{name} must have non-zero length, actual value: {direction}")
+    da, db = _unit(da), _unit(db)  # the result must not depend on the directions' scale
     aa, ab, bb = float(da @ da), float(da @ db), float(db @ db)
     denom = aa * bb - ab * ab  # = |da|^2 |db|^2 sin^2(angle)
     if denom <= (PARALLEL_SIN_TOL**2) * aa * bb:
@@ -263,7 +271,7 @@ class ParticleCueMemory:
         self._log_w: NDArray[np.float64] | None = None
         self._w: NDArray[np.float64] | None = None
         self._readout: tuple[NDArray[np.float64], float] | None = None
-        self._unexplained: list[_Ray] = []
+        self._unexplained: deque[_Ray] = deque(maxlen=self._config.max_buffered_rays)
         self.n_observations = 0
         self.n_updates = 0
         self.n_resamples = 0
@@ -283,6 +291,11 @@ class ParticleCueMemory:
     def n_buffered(self) -> int:
         """Visible rays held while waiting to bootstrap (0 once initialised)."""
         return len(self._buffer)
+
+    @property
+    def n_outliers(self) -> int:
+        """Consecutive visible observations the belief does not explain, held for a restart (robust)."""
+        return len(self._unexplained)
 
     @property
     def particles(self) -> NDArray[np.float64] | None:
@@ -352,49 +365,45 @@ class ParticleCueMemory:
         pose = check_pose(world_from_cam, "world_from_cam")
         self.n_observations += 1
         rotation, origin = pose[:3, :3], pose[:3, 3]
-        if self._particles is not None:
-            explained = self._update(focus, rotation, origin)
-            if self._config.bootstrap == "robust" and self._config.reinit_after > 0:
-                self._track_consistency(explained, focus, rotation, origin)
+        if self._particles is None:
+            ray = self._ray(focus, rotation, origin)
+            if self._config.bootstrap == "paper":
+                return self._bootstrap_paper(ray)
+            return self._bootstrap_robust(ray, self._buffer)
+        gated = self._config.bootstrap == "robust" and self._config.reinit_after > 0
+        if self._update(focus, rotation, origin, gated):
+            self._unexplained.clear()
             return True
-        ray = self._ray(focus, rotation, origin)
-        if self._config.bootstrap == "paper":
-            return self._bootstrap_paper(ray)
-        return self._bootstrap_robust(ray)
+        return self._restart_from_unexplained(self._ray(focus, rotation, origin))
 
     def _ray(
         self, focus: NDArray[np.float64], rotation: NDArray[np.float64], origin: NDArray[np.float64]
     ) -> _Ray:
         return _Ray(focus, rotation.copy(), origin.copy(), rotation @ self._camera.pixel_to_ray(focus))
 
-    def _track_consistency(
+    def _restart_from_unexplained(self, ray: _Ray) -> bool:
+        """Robust preset, module doc step 6: a belief that ``reinit_after`` consecutive views
+        contradict is replaced once those views bootstrap a new one; until then it stays."""
+        self._unexplained.append(ray)
+        if len(self._unexplained) < self._config.reinit_after:
+            return False
+        if not self._bootstrap_robust(ray, self._unexplained, appended=True):
+            return False
+        self.n_reinits += 1
+        return True
+
+    def _update(
         self,
-        explained: bool,
         focus: NDArray[np.float64],
         rotation: NDArray[np.float64],
         origin: NDArray[np.float64],
-    ) -> None:
-        """Restart the bootstrap after ``reinit_after`` consecutive unexplained observations (robust)."""
-        if explained:
-            self._unexplained.clear()
-            return
-        self._unexplained.append(self._ray(focus, rotation, origin))
-        if len(self._unexplained) < self._config.reinit_after:
-            return
-        rays = self._unexplained
-        self._particles = self._log_w = self._w = self._readout = None
-        self._unexplained = []
-        self._buffer.clear()
-        self._buffer.extend(rays[:-1])
-        self.n_reinits += 1
-        self._bootstrap_robust(rays[-1])
-
-    def _update(
-        self, focus: NDArray[np.float64], rotation: NDArray[np.float64], origin: NDArray[np.float64]
+        gated: bool = False,
     ) -> bool:
         """Diffuse, reweight by the reprojection likelihood (paper Eq. (4)), resample if ESS is low.
 
-        Returns whether any particle in front of the camera reprojects within the reinit gate.
+        With ``gated``, an observation that no particle in front of the camera reprojects within
+        ``reinit_gate_sigmas`` of is an outlier: the weights are left as they are and False is
+        returned (module doc, step 6). Otherwise returns True.
         """
         assert self._particles is not None and self._log_w is not None
         particles, config = self._particles, self._config
@@ -407,7 +416,8 @@ class ParticleCueMemory:
         pixels = points_in_cam[:, :2] / safe_z[:, None] * self._intrinsics + self._principal
         residual = pixels - focus
         err2 = np.einsum("ij,ij->i", residual, residual)
-        explained = bool(np.any(in_front & (err2 <= self._reinit_gate_px2)))
+        if gated and not np.any(in_front & (err2 <= self._reinit_gate_px2)):
+            return False
         if not in_front.all():
             worst_in_front = float(err2[in_front].max()) if in_front.any() else 0.0
             err2[~in_front] = max(self._diag2_px2, worst_in_front)
@@ -429,7 +439,7 @@ class ParticleCueMemory:
             log_w = np.log(w)
             self.n_resamples += 1
         self._log_w, self._w, self._readout = log_w, w, None
-        return explained
+        return True
 
     def _regularize(
         self,
@@ -504,25 +514,31 @@ class ParticleCueMemory:
         self._buffer.clear()
         return True
 
-    def _bootstrap_robust(self, ray: _Ray) -> bool:
-        """Project extension: wait for parallax, spread along the ray, replay the buffer (module doc)."""
-        found = self._best_pair(ray)
-        self._buffer.append(ray)
+    def _bootstrap_robust(self, ray: _Ray, buffer: deque[_Ray], appended: bool = False) -> bool:
+        """Project extension: wait for parallax, spread along the ray, replay the buffer (module doc).
+
+        ``buffer`` holds the earlier rays (``ray`` is already its last one when ``appended``); on
+        success the belief is replaced and ``buffer`` is cleared.
+        """
+        earlier = list(buffer)[:-1] if appended else list(buffer)
+        found = self._best_pair(ray, earlier)
+        if not appended:
+            buffer.append(ray)
         if found is None:
             return False
         point, partner, parallax = found
         self._start(self._initial_cloud(point, partner, ray, parallax))
-        rays = list(self._buffer)
-        self._buffer.clear()
+        rays = list(buffer)
+        buffer.clear()
         for buffered in rays:
             self._update(buffered.focus_px, buffered.rotation, buffered.origin_in_world)
         return True
 
-    def _best_pair(self, ray: _Ray) -> tuple[NDArray[np.float64], _Ray, float] | None:
-        """The buffered ray that triangulates with ``ray`` at the largest acceptable parallax."""
+    def _best_pair(self, ray: _Ray, earlier: list[_Ray]) -> tuple[NDArray[np.float64], _Ray, float] | None:
+        """The earlier ray that triangulates with ``ray`` at the largest acceptable parallax."""
         config = self._config
         candidates = []
-        for other in self._buffer:
+        for other in earlier:
             if np.linalg.norm(ray.origin_in_world - other.origin_in_world) < config.min_baseline_m:
                 continue
             cos = float(np.clip(ray.dir_in_world @ other.dir_in_world, -1.0, 1.0))

@@ -119,7 +119,8 @@ class TaricNavigator:
         self.camera = camera
         trav = config.traversability
         self.sector_centers_rad = sector_centers_rad(camera.hfov_rad, trav.n_sectors)
-        self._reset_yaw_rad = trav.reset_yaw_rad or camera.hfov_rad / trav.n_sectors
+        self._sector_width_rad = camera.hfov_rad / trav.n_sectors
+        self._reset_yaw_rad = trav.reset_yaw_rad or self._sector_width_rad
         self.profile = TraversabilityProfile(trav.n_sectors, trav)
         self.memory: ParticleCueMemory | RobotCentricMemory
         if config.memory.kind == "3d":
@@ -245,8 +246,7 @@ class TaricNavigator:
         else:
             fallback = camera_yaw(world_from_cam)
 
-        if result.sector_scores is not None:
-            self._update_profile(result.sector_scores, camera_yaw(world_from_cam))
+        self._update_profile(result.sector_scores, camera_yaw(world_from_cam))
         if visible:
             self.stats.visible_steps += 1
             self._observe_memory(goal.top_px, obs)
@@ -264,13 +264,20 @@ class TaricNavigator:
         self.stats.modes[guidance.mode] += 1
         return guidance
 
-    def _update_profile(self, scores: NDArray[np.float64], cam_yaw_rad: float) -> None:
-        turned_rad = (
-            0.0 if self._profile_yaw_rad is None else abs(wrap_angle(cam_yaw_rad - self._profile_yaw_rad))
-        )
-        if turned_rad > self._reset_yaw_rad:
+    def _update_profile(self, scores: NDArray[np.float64] | None, cam_yaw_rad: float) -> None:
+        """Fold sector scores in; restart the profile once the camera has turned more than
+        ``reset_yaw_rad`` from where its history began, also when this step's scores failed (the
+        old mask must not be read in a turned frame)."""
+        if (
+            self._profile_yaw_rad is not None
+            and abs(wrap_angle(cam_yaw_rad - self._profile_yaw_rad)) > self._reset_yaw_rad
+        ):
             self.profile.reset()
-        self._profile_yaw_rad = cam_yaw_rad
+            self._profile_yaw_rad = None
+        if scores is None:
+            return
+        if self._profile_yaw_rad is None:
+            self._profile_yaw_rad = cam_yaw_rad
         self.profile.update(scores)
 
     def _observe_memory(self, focus_px: NDArray[np.float64], obs: Observation) -> None:
@@ -348,7 +355,9 @@ class TaricNavigator:
             return bearing_rad, True, bearing_rad
         if not self.config.traversability.grounding:
             return bearing_rad, False, None
-        grounded = ground_bearing(rel, self.sector_centers_rad, traversable, cone_rad)
+        grounded = ground_bearing(
+            rel, self.sector_centers_rad, traversable, cone_rad, sector_width_rad=self._sector_width_rad
+        )
         if grounded is not None:
             if not outside and grounded == rel:
                 self._detour_side = None
@@ -371,3 +380,4 @@ class TaricNavigator:
             raise TypeError(f"obs must be an Observation, actual type: {type(obs).__name__}")
         if obs.camera != self.camera:
             raise ValueError(f"obs.camera {obs.camera} does not match the navigator's camera {self.camera}")
+        camera_yaw(obs.world_from_cam)  # raises ValueError for a camera looking straight up or down

@@ -3,6 +3,9 @@
 Sectors split the camera's horizontal field of view into N equal angular widths. Angles are
 relative to the camera's forward axis, positive = left; **sector 0 is the leftmost** (it is the
 left-most strip of the image, so sectors read left to right in the image as their index grows).
+Sectors are laid symmetrically about the optical axis over ``hfov_rad``; with a principal point
+off the image centre, a sliver at one image edge lies outside every sector (and counts as out of
+view), which is negligible for calibrated cameras.
 
 Decisions where the paper is silent:
 
@@ -128,19 +131,23 @@ def ground_bearing(
     centers_rad: ArrayLike,
     traversable: ArrayLike,
     cone_half_angle_rad: float | None = None,
+    *,
+    sector_width_rad: float | None = None,
 ) -> float | None:
     """The grounding operator G (paper Eq. 2) and its cone-restricted form G_theta (Eq. 8).
 
     All angles are camera-relative, positive = left. A bearing whose own sector (the one with
-    the nearest centre, while the bearing lies within the sectors' span) is traversable is kept
-    unchanged; otherwise it snaps to the centre of the closest traversable sector. With
+    the nearest centre, while the bearing lies within half a sector width of it) is traversable
+    is kept unchanged; otherwise it snaps to the centre of the closest traversable sector. With
     ``cone_half_angle_rad`` only sectors whose centre is within the cone around the bearing
     qualify. Returns None when nothing qualifies. Ties go to the sector nearer straight ahead.
+    ``sector_width_rad`` defaults to the spacing of the centres; it is required for one sector.
+    ``traversable`` is a boolean mask (or 0/1 values), one per centre.
     """
     if not np.isfinite(bearing_rad):
         raise ValueError(f"bearing_rad must be finite, actual value: {bearing_rad}")
     centers = np.asarray(centers_rad, dtype=np.float64).ravel()
-    mask = np.asarray(traversable, dtype=bool).ravel()
+    mask = _as_mask(traversable)
     if centers.size == 0 or centers.shape != mask.shape or not np.all(np.isfinite(centers)):
         raise ValueError(
             f"centers_rad and traversable must be non-empty, finite and of equal length, actual shapes: "
@@ -148,10 +155,13 @@ def ground_bearing(
         )
     if cone_half_angle_rad is not None and not (cone_half_angle_rad >= 0.0):
         raise ValueError(f"cone_half_angle_rad must be >= 0, actual value: {cone_half_angle_rad}")
+    if sector_width_rad is None:
+        if centers.size == 1:
+            raise ValueError("sector_width_rad is required with a single sector centre")
+        sector_width_rad = float(np.abs(np.diff(centers)).max())
     offsets = np.abs(wrap_angle(centers - bearing_rad))
     own = int(np.argmin(offsets))
-    half_width = np.abs(np.diff(centers)).max() / 2.0 if centers.size > 1 else np.inf
-    if mask[own] and offsets[own] <= half_width + 1e-12:
+    if mask[own] and offsets[own] <= sector_width_rad / 2.0 + 1e-12:
         return float(bearing_rad)
     candidates = mask.copy()
     if cone_half_angle_rad is not None:
@@ -161,3 +171,12 @@ def ground_bearing(
     order = np.lexsort((np.abs(centers), offsets))
     best = next(int(i) for i in order if candidates[i])
     return float(centers[best])
+
+
+def _as_mask(traversable: ArrayLike) -> NDArray[np.bool_]:
+    mask = np.asarray(traversable).ravel()
+    if mask.dtype == np.bool_:
+        return mask
+    if mask.size and not np.isin(mask, (0, 1)).all():
+        raise ValueError(f"traversable must be booleans or 0/1, actual value: {mask}")
+    return mask.astype(bool)

@@ -66,8 +66,10 @@ class Observation:
             raise ValueError(f"rgb must be uint8, actual dtype: {rgb.dtype}")
         if not math.isfinite(self.stamp_s):
             raise ValueError(f"stamp_s must be finite, actual value: {self.stamp_s}")
-        object.__setattr__(self, "world_from_cam", check_pose(self.world_from_cam, "world_from_cam"))
-        object.__setattr__(self, "world_from_base", check_pose(self.world_from_base, "world_from_base"))
+        for name in ("world_from_cam", "world_from_base"):
+            pose = check_pose(getattr(self, name), name).copy()  # own it: callers may reuse buffers
+            pose.setflags(write=False)
+            object.__setattr__(self, name, pose)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

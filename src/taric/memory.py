@@ -417,6 +417,7 @@ class ParticleCueMemory:
         residual = pixels - focus
         err2 = np.einsum("ij,ij->i", residual, residual)
         if gated and not np.any(in_front & (err2 <= self._reinit_gate_px2)):
+            self._readout = None  # the diffusion moved the particles
             return False
         if not in_front.all():
             worst_in_front = float(err2[in_front].max()) if in_front.any() else 0.0

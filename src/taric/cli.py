@@ -25,6 +25,73 @@ def _demo(args: argparse.Namespace) -> int:
     return 0 if result.success else 1
 
 
+def add_vlm_flags(parser: argparse.ArgumentParser, required: bool = False) -> None:
+    """The ``--vlm`` flags shared by every command that can run a real model."""
+    group = parser.add_argument_group("VLM backend")
+    group.add_argument(
+        "--vlm",
+        choices=("openai", "qwen"),
+        required=required,
+        help="openai: any OpenAI-compatible server; qwen: a local Qwen-VL via transformers",
+    )
+    group.add_argument(
+        "--base-url",
+        help="server URL, e.g. http://localhost:8000/v1 (vLLM), http://localhost:11434/v1 (Ollama)",
+    )
+    group.add_argument("--model", help="served model name (openai) or hub id / local path (qwen)")
+    group.add_argument("--api-key", help="API key (default: $OPENAI_API_KEY; none needed by local servers)")
+    group.add_argument("--timeout", type=float, default=30.0, help="seconds per model call (openai)")
+    group.add_argument("--max-retries", type=int, default=2, help="retries with backoff per call (openai)")
+    group.add_argument(
+        "--strategy",
+        choices=("overlay", "crops"),
+        default="overlay",
+        help="overlay: numbered grid on one image per question (3 calls a step); crops: one image per tile",
+    )
+    group.add_argument("--device", default="cpu", help="torch device (qwen)")
+    group.add_argument("--dtype", default="auto", help="torch dtype (qwen): auto, float32, bfloat16, float16")
+
+
+def build_vlm(args: argparse.Namespace):
+    """The perception backend the ``--vlm`` flags ask for."""
+    from taric.perception.vlm import VLMConfig
+
+    config = VLMConfig(strategy=args.strategy)
+    if not args.model:
+        raise SystemExit("--model is required with --vlm")
+    if args.vlm == "openai":
+        from taric.perception import OpenAIPerception
+
+        if not args.base_url:
+            raise SystemExit("--base-url is required with --vlm openai")
+        return OpenAIPerception(
+            base_url=args.base_url,
+            model=args.model,
+            api_key=args.api_key,
+            timeout=args.timeout,
+            max_retries=args.max_retries,
+            config=config,
+        )
+    from taric.perception import QwenLocalPerception
+
+    return QwenLocalPerception(args.model, device=args.device, dtype=args.dtype, config=config)
+
+
+def _perceive(args: argparse.Namespace) -> int:
+    from taric.perceive import perceive_image
+
+    report = perceive_image(
+        args.image,
+        args.instruction,
+        build_vlm(args),
+        out_dir=args.out,
+        hfov_deg=args.hfov_deg,
+        config=TaricConfig.for_platform(args.platform),
+    )
+    print(report.summary())
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="taric", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -35,6 +102,17 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--max-steps", type=int, default=600, help="step budget (one step = 1 s)")
     demo.add_argument("--quiet", action="store_true", help="print only the outcome")
     demo.set_defaults(run=_demo)
+
+    perceive = commands.add_parser("perceive", help="run one perception step of a real VLM on an image")
+    perceive.add_argument("image", help="an RGB image file (PNG, JPEG, ...)")
+    perceive.add_argument("--instruction", required=True, help="the navigation instruction")
+    perceive.add_argument(
+        "--hfov-deg", type=float, default=90.0, help="the camera's horizontal field of view"
+    )
+    perceive.add_argument("--platform", choices=sorted(PLATFORM_TAU_TRAV), default="scout_mini")
+    perceive.add_argument("--out", required=True, help="folder for perception.png and perception.json")
+    add_vlm_flags(perceive, required=True)
+    perceive.set_defaults(run=_perceive)
     return parser
 
 

@@ -205,7 +205,10 @@ class TaricNavigator:
 
     def _call(self, failures: list[str], part: str, query, n_expected: int) -> NDArray[np.float64] | None:
         try:
-            return check_scores(query(), n_expected, f"{part} scores")
+            reply = query()
+            if reply is None:  # the backend's "no evidence this step"
+                raise ValueError(f"no {part} scores")
+            return check_scores(reply, n_expected, f"{part} scores")
         except Exception:
             failures.append(part)
             return None
@@ -213,6 +216,8 @@ class TaricNavigator:
     def _call_pyramid(self, failures: list[str], obs: Observation, region: NDArray[np.float64], phrase: str):
         try:
             levels = self.perception.score_pyramid(obs, region, phrase)
+            if levels is None:
+                raise ValueError("no goal scores")
             return tuple(
                 check_scores(level, n, f"goal scores level {i}")
                 for i, (level, n) in enumerate(zip(levels, (6, 24, 96), strict=True))

@@ -4,8 +4,9 @@ The simulator's sim-grounded perception and every VLM backend implement it, so a
 robot can swap models without touching anything else. Contract for implementers:
 
 * every score is a float in [0, 1], one per box or sector, in the order asked for;
-* a method may raise any exception (a timeout, an HTTP error, a malformed reply): the navigator
-  catches it, treats the step as "no evidence", counts it, and keeps navigating;
+* a scoring method returns None for "no evidence this step" (the model failed or its reply was
+  unusable); it may also raise any exception (a timeout, an HTTP error): the navigator catches it,
+  treats the step as "no evidence", counts it, and keeps navigating;
 * methods must not keep references to ``obs.rgb`` beyond the call unless they copy it.
 """
 
@@ -44,7 +45,7 @@ class Perception(ABC):
 
     def score_pyramid(
         self, obs: Observation, region_px: NDArray[np.float64], phrase: str
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None:
         """Raw EzReal pyramid scores (6,), (24,), (96,) of the 2x3, 4x6 and 8x12 grids over ``region_px``.
 
         The default asks ``score_tiles`` once for all 126 boxes (coarse, then mid, then fine,
@@ -52,7 +53,10 @@ class Perception(ABC):
         level, say) overrides it.
         """
         levels = pyramid_boxes(region_px)
-        scores = np.asarray(self.score_tiles(obs, np.concatenate(levels), phrase), dtype=np.float64)
+        reply = self.score_tiles(obs, np.concatenate(levels), phrase)
+        if reply is None:
+            return None
+        scores = np.asarray(reply, dtype=np.float64)
         sizes = np.cumsum([len(level) for level in levels])[:-1]
         coarse, mid, fine = np.split(scores, sizes)
         return coarse, mid, fine

@@ -77,7 +77,7 @@ def test_the_candidate_that_validates_wins() -> None:
 
 
 def test_a_failing_reply_reports_the_largest_candidate() -> None:
-    assert rejected("See [note 1]. Scores: [0.1, 0.2, NaN, 0.4]", 4) == "score 3 is NaN"
+    assert rejected("Format: [0, 0]. Scores: [0.1, 0.2, NaN, 0.4]", 4) == "score 3 is NaN"
 
 
 # -- repairs -----------------------------------------------------------------------------------
@@ -91,7 +91,8 @@ def test_a_failing_reply_reports_the_largest_candidate() -> None:
         ("{'scores': [0.1, 0.2]}", "single quotes"),
         ('["0.1", "0.2"]', "numbers as strings"),
         ('["10%", "20%"]', "percent strings"),
-        ("[0.1, 0.2, ]  // done", "trailing comma"),
+        ("[0.1, // tile 1\n 0.2, /* tile 2 */]", "comments"),
+        ('{"url": "http://x/*y*/", "scores": [0.1, 0.2]} // done', "JSON in prose"),
     ],
 )
 def test_repairs_are_noted(text: str, note: str) -> None:
@@ -166,9 +167,18 @@ def test_indexed_replies_are_reordered_and_extras_dropped() -> None:
     [
         ('{"1": 0.2, "2": 0.9}', "expected 3 scores, got 2"),
         ('{"1": 0.2, "2": 0.9, "4": 0.1}', "missing index 3"),
-        ('[{"tile": 1, "score": 0.2}, {"tile": 1, "score": 0.9}, {"tile": 2, "score": 0.1}]', "duplicate index 1"),
-        ('[{"tile": 1, "score": 0.2}, {"score": 0.9}, {"tile": 3, "score": 0.1}]', "some objects have no usable index"),
-        ('[{"tile": 1, "score": 0.2}, {"tile": 2}, {"tile": 3, "score": 0.1}]', "object 2 has no score field"),
+        (
+            '[{"tile": 1, "score": 0.2}, {"tile": 1, "score": 0.9}, {"tile": 2, "score": 0.1}]',
+            "duplicate index 1",
+        ),
+        (
+            '[{"tile": 1, "score": 0.2}, {"score": 0.9}, {"tile": 3, "score": 0.1}]',
+            "some objects have no usable index",
+        ),
+        (
+            '[{"tile": 1, "score": 0.2}, {"tile": 2}, {"tile": 3, "score": 0.1}]',
+            "object 2 has no score field",
+        ),
         ('{"left": 0.2, "ahead": 0.9, "right": 0.4}', "no list of scores in the JSON object"),
         ("{}", "empty JSON object"),
         ("[[0.1, 0.2], [0.3, 0.4]]", "expected 3 scores, got 2 nested lists"),
@@ -277,7 +287,7 @@ def test_empty_replies(text: str) -> None:
     "text",
     [
         "I'm sorry, but I can't help with that.",
-        "I’m sorry, I cannot assess these 2 images.",
+        "I\u2019m sorry, I cannot assess these 2 images.",  # typographic apostrophe
         "As an AI language model, I can't rate tile 1 or tile 2.",
         "I cannot determine traversability from 2 sectors: 0.5",
         "I am unable to see the images. [placeholder]",
@@ -418,11 +428,13 @@ def test_bad_sizes_are_a_programming_error(sizes: object, match: str) -> None:
         '{"Target": "red library entrance", "Route": "path through the woods"}',
         '{"target": " red library\\n entrance ", "path": "path through the woods"}',
         "{'goal': 'red library entrance', 'exploration': 'path through the woods',}",
-        'Here:\n```json\n{"result": {"goal": "red library entrance", "exploration": "path through the woods"}}\n```',
+        'Here:\n```json\n{"result": {"goal": "red library entrance", '
+        '"exploration": "path through the woods"}}\n```',
         '{"goal": ["red library entrance"], "exploration": ["path", "through the woods"]}',
         "Goal: red library entrance\nExploration: path through the woods",
         '- **Goal phrase (x_g):** "red library entrance"\n- **Route:** path through the woods',
         '{goal: "red library entrance", path: "path through the woods"}',
+        "Goal: red library entrance, Exploration: path through the woods",
     ],
 )
 def test_phrases_key_variants(text: str) -> None:
@@ -472,16 +484,22 @@ json_values = st.recursive(
     | st.floats(allow_nan=True, allow_infinity=True)
     | st.text(max_size=12)
     | st.sampled_from(["0.5", "70%", "nan", "tile 1", "red door"]),
-    lambda children: st.lists(children, max_size=8)
-    | st.dictionaries(
-        st.sampled_from(["scores", "goal", "exploration", "tile", "score", "coarse", "mid", "0", "1", "2"])
-        | st.text(max_size=6),
-        children,
-        max_size=6,
+    lambda children: (
+        st.lists(children, max_size=8)
+        | st.dictionaries(
+            st.sampled_from(
+                ["scores", "goal", "exploration", "tile", "score", "coarse", "mid", "0", "1", "2"]
+            )
+            | st.text(max_size=6),
+            children,
+            max_size=6,
+        )
     ),
     max_leaves=30,
 )
-wrappers = st.sampled_from(["{}", "Sure! Here you go: {} Hope this helps.", "```json\n{}\n```", "```\n{}\n```"])
+wrappers = st.sampled_from(
+    ["{}", "Sure! Here you go: {} Hope this helps.", "```json\n{}\n```", "```\n{}\n```"]
+)
 replies = st.one_of(
     st.text(),
     st.binary().map(lambda raw: raw.decode("utf-8", errors="replace")),
@@ -510,7 +528,10 @@ def test_parse_scores_never_raises(text: object, n: int) -> None:
 
 
 @FAST
-@given(replies, st.dictionaries(st.sampled_from(["coarse", "mid", "fine", "scores"]), st.integers(1, 4), min_size=1))
+@given(
+    replies,
+    st.dictionaries(st.sampled_from(["coarse", "mid", "fine", "scores"]), st.integers(1, 4), min_size=1),
+)
 def test_parse_score_lists_never_raises(text: object, sizes: dict[str, int]) -> None:
     result = parse_score_lists(text, sizes)
     assert_no_internal_error(result)
@@ -537,7 +558,9 @@ def test_parse_phrases_never_raises(text: object) -> None:
 @given(
     st.lists(st.floats(0.0, 1.0), min_size=1, max_size=16),
     st.sampled_from([1.0, 10.0, 100.0]),
-    st.sampled_from(["{}", '{{"scores": {}}}', "Sure! Here are the scores: {} Hope this helps.", "```json\n{}\n```"]),
+    st.sampled_from(
+        ["{}", '{{"scores": {}}}', "Sure! Here are the scores: {} Hope this helps.", "```json\n{}\n```"]
+    ),
 )
 def test_scores_round_trip(values: list[float], scale: float, wrapper: str) -> None:
     raw = [value * scale for value in values]
@@ -549,7 +572,9 @@ def test_scores_round_trip(values: list[float], scale: float, wrapper: str) -> N
 
 
 @FAST
-@given(st.lists(st.floats(0.0, 1.0), min_size=1, max_size=16), st.randoms(use_true_random=False), st.booleans())
+@given(
+    st.lists(st.floats(0.0, 1.0), min_size=1, max_size=16), st.randoms(use_true_random=False), st.booleans()
+)
 def test_indexed_round_trip_restores_order(values: list[float], random, zero_based: bool) -> None:
     base = 0 if zero_based else 1
     objects = [{"tile": base + k, "score": value} for k, value in enumerate(values)]

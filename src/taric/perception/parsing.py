@@ -12,7 +12,8 @@ What is accepted, tried in this order, the first candidate that validates winnin
 * JSON inside code fences (```` ```json ```` or plain), then the whole reply, then every balanced
   ``[...]`` / ``{...}`` span in the prose (outer spans first; inner spans only of an outer span
   that does not decode);
-* JSON repaired for trailing commas, or Python-literal syntax (single quotes, ``True``/``None``);
+* JSON repaired for ``//`` and ``/* */`` comments and trailing commas, or Python-literal syntax
+  (single quotes, ``True``/``None``);
 * score containers: a plain list; an object with a list under any key (``"scores"``,
   ``"values"``, ... first); an object mapping indices to scores (``{"1": 0.2, "tile 2": 0.9}``,
   1-based unless an index 0 is present); a list of objects (``[{"tile": 1, "score": 0.4}]``,
@@ -39,7 +40,7 @@ import math
 import re
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -144,7 +145,7 @@ def _guarded(parse: Callable[[], ParseResult[T]]) -> ParseResult[T]:
         return ParseResult(None, f"internal parser error ({type(error).__name__})")
 
 
-def _fail(reason: str, *notes: tuple[str, ...] | list[str]) -> ParseResult[T]:
+def _fail(reason: str, *notes: tuple[str, ...] | list[str]) -> ParseResult[Any]:
     return ParseResult(None, reason, _merge(*notes))
 
 
@@ -159,6 +160,7 @@ _FENCE_RE = re.compile(r"```[A-Za-z0-9_+.-]*[ \t]*\n?(.*?)(?:```|\Z)", re.DOTALL
 _STRING = r"\"(?:\\.|[^\"\\])*\"|'(?:\\.|[^'\\])*'"
 _TRAILING_COMMA_RE = re.compile(rf"({_STRING})|,(\s*[\]}}])")
 _JSON_WORDS_RE = re.compile(rf"({_STRING})|\b(true|false|null)\b")
+_COMMENT_RE = re.compile(rf"({_STRING})|//[^\n]*|/\*.*?(?:\*/|\Z)", re.DOTALL)  # \Z: stays linear
 _PYTHON_WORDS = {"true": "True", "false": "False", "null": "None"}
 _CLOSING = {"[": "]", "{": "}"}
 _VALUE_START = frozenset("[{,:")
@@ -256,13 +258,17 @@ def _decode(source: str) -> tuple[object, tuple[str, ...]] | None:
     """A JSON container decoded from ``source`` (strict, then repaired), with repair notes."""
     if len(source) < 2 or source[0] not in _CLOSING or source[-1] != _CLOSING[source[0]]:
         return None
-    fixed = _TRAILING_COMMA_RE.sub(lambda m: m.group(1) or m.group(2), source)
-    comma = ("trailing comma",) if fixed != source else ()
-    python = _JSON_WORDS_RE.sub(lambda m: m.group(1) or _PYTHON_WORDS[m.group(2)], source)
+    uncommented = _COMMENT_RE.sub(lambda m: m.group(1) or "", source)
+    fixed = _TRAILING_COMMA_RE.sub(lambda m: m.group(1) or m.group(2), uncommented)
+    repairs = (
+        *(("comments",) if uncommented != source else ()),
+        *(("trailing comma",) if fixed != uncommented else ()),
+    )
+    python = _JSON_WORDS_RE.sub(lambda m: m.group(1) or _PYTHON_WORDS[m.group(2)], uncommented)
     attempts: list[tuple[Callable[[str], object], str, tuple[str, ...]]] = [
         (json.loads, source, ()),
-        (json.loads, fixed, comma),
-        (ast.literal_eval, python, (*comma, "single quotes" if "'" in source else "Python literal")),
+        (json.loads, fixed, repairs),
+        (ast.literal_eval, python, (*repairs, "single quotes" if "'" in source else "Python literal")),
     ]
     for decode, attempt, notes in attempts:
         try:
@@ -356,7 +362,9 @@ def _from_rows(rows: list, n: int, depth: int) -> _Raw | str:
     if len(rows) >= n and all(len(row) == 2 for row in rows):
         indices = [_index_of(row[0]) for row in rows]
         if all(index is not None for index in indices):
-            return _from_indexed(list(zip(indices, [row[1] for row in rows], strict=True)), n, "pairs")
+            return _from_indexed(
+                list(zip(indices, [row[1] for row in rows], strict=True)), n, "index-score pairs"
+            )
     flat = [entry for row in rows for entry in row]
     if len(flat) == n:
         return _positional(flat, n, ("rows flattened (row-major)",))
@@ -467,8 +475,12 @@ def _read_entries(entries: list, labels: list[str], notes: list[str], from_text:
 
 def _entry(entry: object, label: str) -> tuple[float, bool, bool] | str:
     """(value, written as a string, written as a percentage), or why ``entry`` is not a score."""
-    if isinstance(entry, dict) and (key := _first_key(keys := _normalized(entry), _SCORE_KEYS)):
-        entry = keys[key]  # {"1": {"score": 0.4}}
+    if isinstance(entry, dict):  # {"1": {"score": 0.4}}
+        keys = _normalized(entry)
+        key = _first_key(keys, _SCORE_KEYS)
+        if key is None:
+            return f"{label} is not a number (dict)"
+        entry = keys[key]
     if isinstance(entry, bool):
         return f"{label} is a boolean"
     if entry is None:
@@ -640,14 +652,28 @@ def _lists_in_prose(text: str, sizes: dict[str, int]) -> dict[str, object]:
 
 _GOAL_KEYS = ("goal", "goal_phrase", "x_g", "xg", "target", "target_phrase")
 _EXPLORATION_KEYS = ("exploration", "exploration_phrase", "x_e", "xe", "route", "path", "route_phrase")
-_LINE_PREFIX = r"(?:^|[{,])[ \t>*#•\-\"']*"
-_LINE_VALUE = r"[\"']?[ \t]*(?:\([^)\n]{0,20}\))?[ \t*]*[:=][ \t*]*(\"[^\"\n]*\"|'[^'\n]*'|[^\n]+)"
-_GOAL_LINE_RE = re.compile(
-    rf"{_LINE_PREFIX}(?:goal|target|x_g)(?:[ _]phrase)?{_LINE_VALUE}", re.IGNORECASE | re.MULTILINE
-)
-_EXPLORATION_LINE_RE = re.compile(
-    rf"{_LINE_PREFIX}(?:exploration|route|path|x_e)(?:[ _]phrase)?{_LINE_VALUE}", re.IGNORECASE | re.MULTILINE
-)
+_GOAL_NAMES = "goal|target|x_g"
+_EXPLORATION_NAMES = "exploration|route|path|x_e"
+
+
+def _key_re(names: str) -> str:
+    """A key such as ``goal``, ``"Goal phrase"`` or ``**Goal (x_g):**``, up to its ``:`` or ``=``."""
+    return rf"[\"'*]*(?:{names})(?:[ _]phrase)?[\"'*]*[ \t]*(?:\([^)\n]{{0,20}}\))?[ \t*]*[:=]"
+
+
+def _line_re(names: str) -> re.Pattern[str]:
+    """``Goal: ...`` lines, or ``goal: "..."`` after ``{ , ;`` (JavaScript-style objects).
+
+    A quoted value ends at its quote, an unquoted one at the end of the line, a ``}`` or a
+    separator before the other key (``Goal: red door, Exploration: the road``).
+    """
+    other = _key_re(f"{_GOAL_NAMES}|{_EXPLORATION_NAMES}")
+    value = rf"(\"[^\"\n]*\"|'[^'\n]*'|[^\n]+?)(?=[ \t]*(?:[,;][ \t]*{other}|[}}\n]|$))"
+    return re.compile(rf"(?:^|[{{,;])[ \t>#•\-]*{_key_re(names)}[ \t*]*{value}", re.IGNORECASE | re.MULTILINE)
+
+
+_GOAL_LINE_RE = _line_re(_GOAL_NAMES)
+_EXPLORATION_LINE_RE = _line_re(_EXPLORATION_NAMES)
 
 
 def _parse_phrases(text: object) -> ParseResult[Phrases]:
@@ -681,7 +707,7 @@ def _parse_phrases(text: object) -> ParseResult[Phrases]:
 
 
 def _line_value(match: re.Match[str]) -> str:
-    return match.group(1).strip().strip("\"'`*").rstrip(",}").strip().strip("\"'`*").strip()
+    return match.group(1).strip().strip("\"'`*").strip()
 
 
 def _phrases(goal: object, exploration: object) -> tuple[Phrases, list[str]] | str:

@@ -152,3 +152,12 @@ def test_config_validates() -> None:
         VLMConfig(strategy="tiles")
     with pytest.raises(ValueError, match="near_field_fraction"):
         VLMConfig(near_field_fraction=0.0)
+
+
+def test_backends_import_from_the_package() -> None:
+    import taric.perception as perception
+
+    assert issubclass(perception.OpenAIPerception, VLMPerception)
+    assert issubclass(perception.QwenLocalPerception, VLMPerception)
+    with pytest.raises(AttributeError, match="NoSuchPerception"):
+        perception.NoSuchPerception  # noqa: B018

@@ -1,0 +1,112 @@
+"""``taric demo``: one simulated episode with ``TaricNavigator`` and a PNG of how it went.
+
+Every random stream (the navigator's memory, the perception noise, the robot's drift and the
+perception jitter) is seeded from (seed, episode, stream), so the same command gives the same
+episode, and another method on the same (seed, episode) sees the same world, start and noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from taric.config import TaricConfig
+from taric.navigator import TaricNavigator
+from taric.perception.base import Perception
+from taric.sim.episode import EpisodeConfig, EpisodeResult, run_episode
+from taric.sim.episodes import sample_episode
+from taric.sim.perception import SimPerception
+from taric.sim.render import Renderer
+from taric.sim.scenes import load_scene
+from taric.viz.annotate import annotate_perception
+from taric.viz.episode_plot import plot_episode
+
+__all__ = ["DemoOutput", "rng_for", "run_sim_demo"]
+
+_EGO_VIEWS = 4
+_KEEP_EVERY = 8
+
+
+def rng_for(seed: int, episode: int, stream: str) -> np.random.Generator:
+    """The random stream ``stream`` of (seed, episode): independent of the method being run."""
+    return np.random.default_rng([seed, episode, sum(ord(c) * 31**i for i, c in enumerate(stream)) % 2**31])
+
+
+@dataclass(frozen=True)
+class DemoOutput:
+    result: EpisodeResult
+    figure_path: Path
+
+    def summary(self) -> str:
+        r = self.result
+        e = r.episode
+        outcome = "SUCCESS" if r.success else f"FAILURE ({r.termination})"
+        visible = np.mean(r.visible) if r.steps else 0.0
+        return (
+            f"{outcome}: {e.scene} episode {e.index}, {e.platform}, goal '{e.goal_phrase}', "
+            f"final distance {r.final_distance_m:.1f} m, path {r.path_length_m:.0f} m "
+            f"(shortest {e.shortest_path_m:.0f} m), {r.duration_s:.0f} s simulated, "
+            f"goal visible {100 * visible:.0f} % of steps, {r.perception_updates} perception updates "
+            f"({r.perception_failures} degraded); figure: {self.figure_path}"
+        )
+
+
+def run_sim_demo(
+    *,
+    scene: str = "wild",
+    platform: str = "scout_mini",
+    episode: int = 0,
+    seed: int = 0,
+    out_dir: str | Path = "runs/demo",
+    config: TaricConfig | None = None,
+    perception: Perception | None = None,
+    episode_config: EpisodeConfig | None = None,
+    cache_dir: str | Path | None = None,
+    verbose: bool = False,
+) -> DemoOutput:
+    """Run one episode of ``scene`` and write ``out_dir/demo.png``."""
+    world = load_scene(scene, 0, cache_dir=cache_dir)
+    episode_config = episode_config or EpisodeConfig()
+    record = sample_episode(world, platform, episode, seed, config=episode_config)
+    camera = episode_config.camera()
+    perception = perception or SimPerception(world, rng_for(seed, episode, "perception"))
+    config = config or TaricConfig.for_platform(platform)
+    navigator = TaricNavigator(config, perception, camera, rng_for(seed, episode, "navigator"))
+    if verbose:
+        print(f"{scene} episode {episode}: {record.instruction}")
+        print(
+            f"start {record.start_xy_yaw[:2]}, goal {record.goal_phrase}, "
+            f"shortest path {record.shortest_path_m:.0f} m"
+        )
+    views: list[Image.Image] = []
+
+    def keep_view(result, guidance) -> None:
+        if navigator.stats.steps % _KEEP_EVERY == 1:
+            views.append(annotate_perception(result, guidance, config).resize((320, 240)))
+
+    result = run_episode(
+        world,
+        record,
+        navigator,
+        rng_for(seed, episode, "episode"),
+        episode_config,
+        Renderer(world, camera, max_range_m=episode_config.max_range_m),
+        on_update=keep_view,
+    )
+    picks = np.linspace(0, len(views) - 1, min(_EGO_VIEWS, len(views))).round().astype(int) if views else []
+    goal = world.objects[record.goal_index]
+    figure = plot_episode(
+        world,
+        result.positions,
+        result.visible,
+        goal.position_m[:2],
+        Path(out_dir) / "demo.png",
+        title=f"{scene} #{episode} ({platform}): {record.instruction}\n{result.termination}, "
+        f"path {result.path_length_m:.0f} m, shortest {record.shortest_path_m:.0f} m",
+        success=result.success,
+        ego_views=[views[i] for i in picks],
+    )
+    return DemoOutput(result=result, figure_path=figure)

@@ -1,0 +1,294 @@
+"""One simulated episode with the paper's three layers in simulated time (paper, Runtime Analysis).
+
+* **Perception** every ``perception_period_s`` (2.8 s, with seeded jitter): a frame is rendered at
+  the capture time with the robot's ground-truth camera pose (for the picture) and its odometry
+  poses (for the navigator); the model result is applied ``perception_latency_s`` later, with the
+  poses of its capture time, never the current ones. One model call runs at a time.
+* **Guidance** every ``guidance_period_s`` (1 s): ``guide()`` at the current odometry pose gives
+  the executable heading. A guidance step is the metrics' step.
+* **Control** every ``control_period_s`` (0.1 s): the robot's controller tracks the heading.
+
+Termination, the same for every method (a project decision; the paper leaves the stop rule open):
+*success* when the robot is within ``stop_radius_m`` (3 m) of the goal with the goal visible
+without full occlusion (the oracle stop of the paper's success definition), *takeover* when it
+enters terrain its platform cannot enter, *timeout* when the time budget runs out.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from taric.geometry import BASE_FROM_OPTICAL, PinholeCamera
+from taric.sim.render import Renderer
+from taric.sim.robot import Command, DriftConfig, Robot
+from taric.sim.visibility import goal_visible
+from taric.sim.world import PLATFORMS, World
+from taric.types import Guidance, Observation
+
+__all__ = [
+    "Episode",
+    "EpisodeConfig",
+    "EpisodeResult",
+    "GuidanceSource",
+    "StepRecord",
+    "camera_from_base_pose",
+    "run_episode",
+]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Episode:
+    """A (start, goal, instruction) to replay identically for every method."""
+
+    scene: str
+    scene_seed: int
+    index: int
+    platform: str
+    start_xy_yaw: tuple[float, float, float]
+    goal_index: int
+    """Index of the goal object in ``world.objects``."""
+    instruction: str
+    goal_phrase: str
+    exploration_phrase: str
+    shortest_path_m: float
+    """Shortest traversable path for the platform (the SPL denominator)."""
+    cue_available_start: bool = False
+    """Whether the goal is visible from the start pose."""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Episode:
+        data = dict(data)
+        data["start_xy_yaw"] = tuple(float(v) for v in data["start_xy_yaw"])
+        return cls(**data)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict())
+
+
+@dataclass(frozen=True, kw_only=True)
+class EpisodeConfig:
+    """Rates, latencies, budget and camera of a simulated episode."""
+
+    perception_period_s: float = 2.8
+    perception_jitter_s: float = 0.3
+    """Uniform jitter (+-) of the period, seeded."""
+    perception_latency_s: float = 2.8
+    """Time from capture to the result being applied (the paper's ~2.8 s per VLM update)."""
+    guidance_period_s: float = 1.0
+    control_period_s: float = 0.1
+    time_budget_s: float | None = None
+    """None: 3 x shortest path at 60 % of the platform's top speed, plus 120 s."""
+    stop_radius_m: float = 3.0
+    camera_height_m: float = 0.8
+    camera_width: int = 640
+    camera_height: int = 480
+    hfov_deg: float = 90.0
+    max_range_m: float = 500.0
+    drift: DriftConfig = field(default_factory=DriftConfig)
+
+    def __post_init__(self) -> None:
+        for name in ("perception_period_s", "guidance_period_s", "control_period_s", "stop_radius_m"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} must be > 0, actual value: {getattr(self, name)}")
+        if not 0.0 <= self.perception_jitter_s < self.perception_period_s:
+            raise ValueError(
+                f"perception_jitter_s must be in [0, period), actual value: {self.perception_jitter_s}"
+            )
+        if self.perception_latency_s < 0.0:
+            raise ValueError(f"perception_latency_s must be >= 0, actual value: {self.perception_latency_s}")
+
+    def camera(self) -> PinholeCamera:
+        return PinholeCamera.from_hfov(self.camera_width, self.camera_height, math.radians(self.hfov_deg))
+
+    def budget_s(self, episode: Episode) -> float:
+        if self.time_budget_s is not None:
+            return self.time_budget_s
+        return 3.0 * episode.shortest_path_m / (0.6 * PLATFORMS[episode.platform].max_speed_mps) + 120.0
+
+
+class GuidanceSource(Protocol):
+    """The three-layer interface ``TaricNavigator`` offers (policies implement the same)."""
+
+    def reset(self, instruction: str): ...
+
+    def perceive(self, obs: Observation): ...
+
+    def update(self, result) -> Guidance: ...
+
+    def guide(self, world_from_base: NDArray[np.float64]) -> Guidance: ...
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One guidance step (the metrics' step)."""
+
+    t_s: float
+    xy_m: tuple[float, float]
+    """Ground-truth position."""
+    odom_xy_m: tuple[float, float]
+    visible: bool
+    """Ground truth: goal in view, in range, not fully occluded."""
+    mode: str
+    distance_m: float
+    """Ground-truth distance to the goal."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class EpisodeResult:
+    episode: Episode
+    termination: str
+    """"success", "takeover" or "timeout"."""
+    success: bool
+    final_distance_m: float
+    path_length_m: float
+    duration_s: float
+    steps: list[StepRecord]
+    perception_updates: int
+    perception_failures: int
+
+    @property
+    def positions(self) -> NDArray[np.float64]:
+        return np.array([s.xy_m for s in self.steps])
+
+    @property
+    def visible(self) -> NDArray[np.bool_]:
+        return np.array([s.visible for s in self.steps])
+
+
+def camera_from_base_pose(world_from_base: NDArray[np.float64], height_m: float) -> NDArray[np.float64]:
+    """world_from_cam of a level, forward-looking camera ``height_m`` above the base."""
+    base_from_cam = np.eye(4)
+    base_from_cam[:3, :3] = BASE_FROM_OPTICAL
+    base_from_cam[2, 3] = height_m
+    return world_from_base @ base_from_cam
+
+
+def _command(guidance: Guidance | None, max_speed_mps: float) -> Command:
+    if guidance is None:
+        return Command(heading_rad=None, speed_mps=0.0)
+    if guidance.turn_in_place:
+        return Command(heading_rad=guidance.turn_target_rad, turn_in_place=True)
+    return Command(heading_rad=guidance.heading_rad, speed_mps=max_speed_mps)
+
+
+def run_episode(
+    world: World,
+    episode: Episode,
+    navigator: GuidanceSource,
+    rng: np.random.Generator,
+    config: EpisodeConfig | None = None,
+    renderer: Renderer | None = None,
+    on_update: Callable[[object, Guidance], None] | None = None,
+) -> EpisodeResult:
+    """Drive one episode; ``rng`` drives the robot's drift and the perception jitter only.
+
+    ``on_update(result, guidance)`` is called after each perception result is integrated (for
+    visualisation); it must not change the navigator.
+    """
+    config = config or EpisodeConfig()
+    camera = config.camera()
+    renderer = renderer or Renderer(world, camera, max_range_m=config.max_range_m)
+    robot = Robot(world, episode.platform, episode.start_xy_yaw, rng, config.drift)
+    goal_xy = np.asarray(world.objects[episode.goal_index].position_m[:2])
+    navigator.reset(episode.instruction)
+    budget_s = config.budget_s(episode)
+    dt = config.control_period_s
+    ticks_per_guidance = max(1, round(config.guidance_period_s / dt))
+    next_capture_s, pending, guidance = 0.0, None, None
+    steps: list[StepRecord] = []
+    updates = failures = 0
+    termination, t_s, tick = "timeout", 0.0, 0
+    while t_s <= budget_s:
+        if pending is not None and t_s >= pending[0] - 1e-9:
+            guidance = navigator.update(pending[1])
+            if on_update is not None:
+                on_update(pending[1], guidance)
+            updates += 1
+            failures += int(bool(getattr(pending[1], "failures", ())))
+            pending = None
+        if t_s >= next_capture_s - 1e-9 and pending is None:
+            pending = (
+                t_s + config.perception_latency_s,
+                navigator.perceive(_observe(robot, renderer, camera, config, t_s)),
+            )
+            jitter = rng.uniform(-config.perception_jitter_s, config.perception_jitter_s)
+            next_capture_s = t_s + config.perception_period_s + jitter
+        if tick % ticks_per_guidance == 0:
+            if guidance is not None:
+                guidance = navigator.guide(robot.odom_from_base)
+            record = _record(world, episode, robot, camera, config, t_s, guidance)
+            steps.append(record)
+            cam = camera_from_base_pose(robot.world_from_base, config.camera_height_m)
+            if record.distance_m < config.stop_radius_m and goal_visible(
+                world, episode.goal_index, cam, max_range_m=config.max_range_m, require_view=False
+            ):
+                termination = "success"
+                break
+        outcome = robot.step(_command(guidance, robot.platform.max_speed_mps), dt)
+        tick += 1
+        t_s = tick * dt
+        if outcome.takeover:
+            termination = "takeover"
+            break
+    final_distance = float(np.linalg.norm(robot.gt[:2] - goal_xy))
+    if termination != "success":  # the terminal state is a step too (takeover or budget end)
+        steps.append(_record(world, episode, robot, camera, config, t_s, guidance))
+    return EpisodeResult(
+        episode=episode,
+        termination=termination,
+        success=termination == "success",
+        final_distance_m=final_distance,
+        path_length_m=robot.distance_m,
+        duration_s=t_s,
+        steps=steps,
+        perception_updates=updates,
+        perception_failures=failures,
+    )
+
+
+def _record(
+    world: World,
+    episode: Episode,
+    robot: Robot,
+    camera: PinholeCamera,
+    config: EpisodeConfig,
+    t_s: float,
+    guidance: Guidance | None,
+) -> StepRecord:
+    goal_xy = np.asarray(world.objects[episode.goal_index].position_m[:2])
+    cam = camera_from_base_pose(robot.world_from_base, config.camera_height_m)
+    return StepRecord(
+        t_s=t_s,
+        xy_m=(float(robot.gt[0]), float(robot.gt[1])),
+        odom_xy_m=(float(robot.odom[0]), float(robot.odom[1])),
+        visible=goal_visible(world, episode.goal_index, cam, camera, max_range_m=config.max_range_m),
+        mode=guidance.mode if guidance is not None else "none",
+        distance_m=float(np.linalg.norm(robot.gt[:2] - goal_xy)),
+    )
+
+
+def _observe(
+    robot: Robot, renderer: Renderer, camera: PinholeCamera, config: EpisodeConfig, t_s: float
+) -> Observation:
+    """The frame at the true camera pose, with the odometry poses the robot's software knows."""
+    true_cam = camera_from_base_pose(robot.world_from_base, config.camera_height_m)
+    frame = renderer.render(true_cam)
+    odom_base = robot.odom_from_base
+    return Observation(
+        rgb=frame.rgb,
+        stamp_s=t_s,
+        camera=camera,
+        world_from_cam=camera_from_base_pose(odom_base, config.camera_height_m),
+        world_from_base=odom_base,
+        extras={"frame": frame, "world_from_cam_gt": true_cam},
+    )

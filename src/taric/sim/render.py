@@ -1,0 +1,495 @@
+"""CPU-fast renderer of a 2.5D ``World``: the column ("voxel space") method for a level camera.
+
+The simulator's camera is **level**: its optical axis is horizontal and it has no roll (the robot's
+camera is mounted that way; a small pitch could be added later by shifting the horizon row per
+column). For a level camera every image column ``u`` is a vertical fan of rays that share one
+ground-plane direction, at azimuth ``alpha = atan((cx - u_c) / fx)`` from the camera's yaw (positive
+left, REP-103; ``u_c = u + 0.5`` is the pixel centre). Each column is rendered independently:
+
+1. march the grid cells crossed by the ground-plane ray with an exact 2-D DDA (Amanatides & Woo,
+   "A fast voxel traversal algorithm for ray tracing", Eurographics 1987), from the camera out to
+   ``max_range_m`` of horizontal distance, keeping a y-buffer: the topmost image row filled so far,
+   starting below the image bottom;
+2. a cell crossed between horizontal distances ``r_in`` and ``r_out`` is a solid column up to its
+   ``top_m``; pixel row ``v`` sees it iff its ray passes below the top at ``r_in`` or ``r_out``, i.e.
+   ``v + 0.5 >= min(row(top, r_in), row(top, r_out))`` with
+   ``row(h, r) = cy - fy * (h - cam_z) / (r * cos(alpha))`` (the forward depth is ``r * cos(alpha)``).
+   The rows between that and the y-buffer are filled, front to back, so nearer cells occlude farther
+   ones;
+3. each filled pixel gets its exact depth: where its ray is above the top at ``r_in`` it meets the
+   top plane inside the cell, z-depth ``(cam_z - top) / yn`` with ``yn = (v + 0.5 - cy) / fy``; else
+   it hits the cell's vertical front face at ``r_in``, z-depth ``r_in * cos(alpha)``;
+4. a column stops when the y-buffer reaches row 0, when no cell of the world's tallest top could
+   still fill a row (an exact bound), or at the range; the rows left are sky.
+
+Accuracy: the geometry is exact for the raster (every cell is a flat-topped prism) at pixel centres,
+up to float rounding (depth is float32, ~1e-7 relative); there is no anti-aliasing, so a pixel shows
+what its centre ray hits. The surface is the blocky raster itself: features are resolved to
+``cell_m`` in x and y. A camera counts as level within ``LEVEL_TOL`` (1e-6) of pitch and roll.
+
+Conventions:
+
+* ``max_range_m`` is a horizontal distance from the camera; nothing farther is drawn (sky there), so
+  every finite depth is ``<= max_range_m``.
+* Outside the grid there is nothing to hit: rays leaving the grid see sky at the horizon.
+* Below every cell the ground is solid (the column is filled from -inf to ``top_m``), so only
+  ``top_m`` matters for geometry; ``ground_m`` is not read. Labels are the hit cell's terrain and
+  object, on its vertical faces too. A camera outside the grid therefore sees the grid as a solid
+  block, its edge cells' side faces included.
+* The world is treated as static: the renderer reads the world's arrays in place where their dtype
+  and layout allow (else it copies them), and takes the tallest top and the object colours once;
+  build a new ``Renderer`` after editing a world.
+
+Colour, for a readable image (roads grey, grass green, water blue, buildings beige, objects in their
+colour): the object's colour where ``object_id >= 0``, else the terrain class colour (``COLOURS``);
+vertical faces are darker than tops, by face orientation (normal along x: x0.78, along y: x0.62) so
+that buildings read as 3-D; a deterministic per-cell texture (a hash of (row, col), +-8 % brightness);
+haze towards the horizon sky colour with factor ``1 - exp(-d / 1500 m)``, ``d`` the horizontal distance
+(tabulated every 0.25 m); the sky is a vertical gradient from the horizon colour to a deeper blue.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from taric.geometry import BASE_FROM_OPTICAL, PinholeCamera, camera_yaw, check_pose, pose_from_xy_yaw
+from taric.sim.world import COLOURS, World
+
+__all__ = [
+    "DEFAULT_CAMERA",
+    "FACE_SHADE_X",
+    "FACE_SHADE_Y",
+    "HAZE_DISTANCE_M",
+    "LEVEL_TOL",
+    "SKY",
+    "SKY_HORIZON_RGB",
+    "SKY_ZENITH_RGB",
+    "TEXTURE_AMPLITUDE",
+    "Frame",
+    "Renderer",
+    "level_camera_pose",
+]
+
+DEFAULT_CAMERA = PinholeCamera.from_hfov(640, 480, math.radians(90.0))
+"""The simulator's camera: 640 x 480 pixels, 90 deg horizontal field of view."""
+SKY = 255
+"""Terrain label of sky pixels."""
+LEVEL_TOL = 1e-6
+"""Largest |sin| of the camera's pitch or roll accepted as level."""
+SKY_HORIZON_RGB = (200, 214, 228)
+"""Sky colour at the horizon; also the haze colour."""
+SKY_ZENITH_RGB = (95, 145, 215)
+"""Sky colour 60 deg and more above the horizon."""
+HAZE_DISTANCE_M = 1500.0
+"""Haze: blend factor towards the horizon colour is 1 - exp(-d / HAZE_DISTANCE_M)."""
+FACE_SHADE_X = 0.78
+"""Brightness factor of vertical faces whose normal is along world x (east/west faces)."""
+FACE_SHADE_Y = 0.62
+"""Brightness factor of vertical faces whose normal is along world y (north/south faces)."""
+TEXTURE_AMPLITUDE = 0.08
+"""Per-cell brightness texture, +- this fraction."""
+HAZE_SAMPLES_PER_M = 4.0
+"""The haze factor is tabulated every 0.25 m (colour error < 0.03 of a level: invisible)."""
+
+_SKY_GRADIENT_RAD = math.radians(60.0)
+_TOP, _FACE_X, _FACE_Y = 0, 1, 2
+_BIG = 1e30
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One rendered image and its per-pixel ground truth (fresh arrays, owned by the caller)."""
+
+    rgb: NDArray[np.uint8]
+    """(H, W, 3) colour image."""
+    depth_m: NDArray[np.float32]
+    """(H, W) z-depth along the optical axis, metres; +inf for sky and beyond range."""
+    terrain: NDArray[np.uint8]
+    """(H, W) terrain class of the surface seen; ``SKY`` (255) for sky."""
+    object_id: NDArray[np.int32]
+    """(H, W) index into ``world.objects`` of the object seen, -1 for none."""
+
+
+def level_camera_pose(x_m: float, y_m: float, yaw_rad: float, z_m: float) -> NDArray[np.float64]:
+    """``world_from_cam`` of a level camera at (x, y, z) looking along ``yaw_rad`` (REP-103)."""
+    pose = pose_from_xy_yaw(x_m, y_m, yaw_rad, z_m)
+    pose[:3, :3] = pose[:3, :3] @ BASE_FROM_OPTICAL
+    return pose
+
+
+class Renderer:
+    """Renders RGB, z-depth, terrain and object labels of a ``World`` seen by a level pinhole camera.
+
+    See the module docstring for the method, its accuracy and its conventions. The first ``render``
+    compiles the numba kernel (cached on disk, so later processes only load it).
+
+    ``threads``: numba threads for the column loop (None: numba's current setting, all cores by
+    default). Use 1 when other processes keep the cores busy, e.g. one simulator worker per core:
+    an oversubscribed OpenMP pool stalls at every join (measured on 2 cores with one held by another
+    process: 63 fps with 2 threads, 243 fps with 1, at 640 x 480). The output does not depend on it.
+    """
+
+    def __init__(
+        self, world: World, camera: PinholeCamera, max_range_m: float = 500.0, *, threads: int | None = None
+    ) -> None:
+        if not isinstance(world, World):
+            raise TypeError(f"world must be a World, actual type: {type(world).__name__}")
+        if not isinstance(camera, PinholeCamera):
+            raise TypeError(f"camera must be a PinholeCamera, actual type: {type(camera).__name__}")
+        if not (math.isfinite(max_range_m) and max_range_m > 0):
+            raise ValueError(f"max_range_m must be finite and > 0, actual value: {max_range_m!r}")
+        self.world = world
+        self.camera = camera
+        self.max_range_m = float(max_range_m)
+        most = numba.config.NUMBA_NUM_THREADS
+        if threads is not None and not (isinstance(threads, int) and 1 <= threads <= most):
+            raise ValueError(f"threads must be None or an int in [1, {most}], actual value: {threads!r}")
+        self.threads = threads
+        terrain = np.ascontiguousarray(world.terrain, dtype=np.uint8).ravel()
+        top_m = np.ascontiguousarray(world.top_m, dtype=np.float32).ravel()
+        object_id = np.ascontiguousarray(world.object_id, dtype=np.int32).ravel()
+        _check_labels(world, terrain, top_m, object_id)
+        rows, cols = (int(n) for n in world.shape)
+        origin_x, origin_y = (float(value) for value in world.origin_m)
+        max_top_m = float(top_m.max())
+        cell_m = float(world.cell_m)
+        self._grid = _Grid(terrain, top_m, object_id, rows, cols, origin_x, origin_y, cell_m, max_top_m)
+        yn = (np.arange(camera.height) + 0.5 - camera.cy) / camera.fy
+        self._tables = _Tables(
+            yn=yn,
+            inv_yn=np.divide(1.0, yn, out=np.zeros_like(yn), where=yn > 0.0),
+            terrain_rgb=COLOURS.astype(np.float32),
+            # A spare row so that the table is never empty.
+            object_rgb=np.array([o.colour for o in world.objects] + [(0, 0, 0)], dtype=np.float32),
+            sky_rgb=_sky_gradient(yn),
+            haze=_haze_table(self.max_range_m),
+        )
+
+    def render(self, world_from_cam: NDArray[np.float64]) -> Frame:
+        """Render the view of a level camera at ``world_from_cam`` (4x4, optical frame).
+
+        Raises ValueError for an invalid pose (see ``check_pose``) or a camera that is not level.
+        """
+        pose = check_pose(world_from_cam, "world_from_cam")
+        _check_level(pose)
+        cam = self.camera
+        shape = (cam.height, cam.width)
+        frame = Frame(
+            rgb=np.empty((*shape, 3), dtype=np.uint8),
+            depth_m=np.empty(shape, dtype=np.float32),
+            terrain=np.empty(shape, dtype=np.uint8),
+            object_id=np.empty(shape, dtype=np.int32),
+        )
+        x, y, z = (float(value) for value in pose[:3, 3])
+        intrinsics = (float(cam.fx), float(cam.cx), float(cam.fy), float(cam.cy))
+        view = _View(x, y, z, camera_yaw(pose), *intrinsics, self.max_range_m)
+        out = _Out(frame.rgb, frame.depth_m, frame.terrain, frame.object_id)
+        if self.threads is None:
+            _render_kernel(self._grid, view, self._tables, out)
+            return frame
+        previous = numba.get_num_threads()
+        numba.set_num_threads(self.threads)  # thread-local in numba: restored below
+        try:
+            _render_kernel(self._grid, view, self._tables, out)
+        finally:
+            numba.set_num_threads(previous)
+        return frame
+
+
+def _check_level(world_from_cam: NDArray[np.float64]) -> None:
+    """ValueError unless the optical axis is horizontal and the image x axis too (y points down)."""
+    rotation = world_from_cam[:3, :3]
+    sin_pitch = float(rotation[2, 2])  # up-component of the optical axis (+ = looking up)
+    # Roll about the forward axis, right-handed (REP-103): positive lowers the image's right side.
+    roll_rad = math.atan2(-float(rotation[2, 0]), -float(rotation[2, 1]))
+    problems = []
+    if abs(sin_pitch) > LEVEL_TOL:
+        problems.append(f"pitched by {math.degrees(math.asin(min(1.0, abs(sin_pitch)))):.6g} deg")
+    if abs(math.sin(roll_rad)) > LEVEL_TOL or math.cos(roll_rad) < 0.0:
+        problems.append(f"rolled by {math.degrees(roll_rad):.6g} deg")
+    if problems:
+        raise ValueError(
+            "the renderer needs a level camera (optical axis horizontal, no roll: the simulator's "
+            f"camera is level); world_from_cam is {' and '.join(problems)}"
+        )
+
+
+def _check_labels(
+    world: World, terrain: NDArray[np.uint8], top_m: NDArray[np.float32], object_id: NDArray[np.int32]
+) -> None:
+    """ValueError unless every class has a colour, every object id an object and every top is finite."""
+    if terrain.size == 0:
+        raise ValueError(f"world must have at least one cell, actual shape: {world.shape}")
+    if int(terrain.max()) >= len(COLOURS):
+        raise ValueError(f"world.terrain classes must be < {len(COLOURS)}, actual max: {int(terrain.max())}")
+    low, high = int(object_id.min()), int(object_id.max())
+    if low < -1 or high >= len(world.objects):
+        raise ValueError(
+            f"world.object_id must be in [-1, {len(world.objects)}) (len(world.objects)), "
+            f"actual range: [{low}, {high}]"
+        )
+    if not np.all(np.isfinite(top_m)):
+        raise ValueError("world.top_m must be finite")
+
+
+def _sky_gradient(yn: NDArray[np.float64]) -> NDArray[np.uint8]:
+    """(H, 3) sky colour per image row: horizon colour at and below the horizon, bluer above."""
+    elevation = np.arctan(-yn)
+    t = np.clip(elevation / _SKY_GRADIENT_RAD, 0.0, 1.0)[:, None]
+    horizon = np.asarray(SKY_HORIZON_RGB, dtype=np.float64)
+    zenith = np.asarray(SKY_ZENITH_RGB, dtype=np.float64)
+    return np.round((1.0 - t) * horizon + t * zenith).astype(np.uint8)
+
+
+def _haze_table(max_range_m: float) -> NDArray[np.float64]:
+    """Haze factor 1 - exp(-d / HAZE_DISTANCE_M) at the centres of bins of 1 / HAZE_SAMPLES_PER_M m."""
+    distance_m = (np.arange(int(max_range_m * HAZE_SAMPLES_PER_M) + 2) + 0.5) / HAZE_SAMPLES_PER_M
+    return 1.0 - np.exp(-distance_m / HAZE_DISTANCE_M)
+
+
+# -- numba kernel -----------------------------------------------------------------------------------
+# The kernel takes flat arrays and scalars bundled in named tuples (numba passes them as structs).
+
+
+class _Grid(NamedTuple):
+    """The world raster, flattened row-major (cell = row * n_cols + col)."""
+
+    terrain: NDArray[np.uint8]
+    top_m: NDArray[np.float32]
+    object_id: NDArray[np.int32]
+    n_rows: int
+    n_cols: int
+    origin_x: float
+    origin_y: float
+    cell_m: float
+    max_top_m: float
+    """The tallest top in the world (for the early stop of a column)."""
+
+
+class _View(NamedTuple):
+    """The level camera: position, yaw of the optical axis, intrinsics, range."""
+
+    x: float
+    y: float
+    z: float
+    yaw: float
+    fx: float
+    cx: float
+    fy: float
+    cy: float
+    max_range_m: float
+
+
+class _Tables(NamedTuple):
+    """Per-row and colour lookup tables of a Renderer."""
+
+    yn: NDArray[np.float64]
+    """(H,) (v + 0.5 - cy) / fy, the downward slope of row v's ray per metre of depth."""
+    inv_yn: NDArray[np.float64]
+    """(H,) 1 / yn where yn > 0, else 0."""
+    terrain_rgb: NDArray[np.float32]
+    object_rgb: NDArray[np.float32]
+    sky_rgb: NDArray[np.uint8]
+    """(H, 3) sky colour per row."""
+    haze: NDArray[np.float64]
+
+
+class _Out(NamedTuple):
+    rgb: NDArray[np.uint8]
+    depth_m: NDArray[np.float32]
+    terrain: NDArray[np.uint8]
+    object_id: NDArray[np.int32]
+
+
+@numba.njit(cache=True, parallel=True)
+def _render_kernel(grid, view, tables, out):
+    """Render every image column (in parallel), then the sky left above each column, row by row.
+
+    The prange bodies touch the named tuples only through non-inlined calls: numba drops writes to an
+    array reached through a named tuple directly inside a prange (numba issues #5872, #7135)."""
+    height, width = out.depth_m.shape
+    ybuf = np.empty(width, dtype=np.int64)
+    for u in numba.prange(width):
+        ybuf[u] = _march_column(u, grid, view, tables, out)
+    for v in numba.prange(height):  # row-major writes: ~2x faster than column by column
+        _sky_row(v, ybuf, tables, out)
+
+
+@numba.njit(cache=True)
+def _sky_row(v, ybuf, tables, out):
+    """Write the sky into row v wherever the column's y-buffer stayed below it."""
+    sky_r, sky_g, sky_b = tables.sky_rgb[v, 0], tables.sky_rgb[v, 1], tables.sky_rgb[v, 2]
+    for u in range(ybuf.size):
+        if v < ybuf[u]:
+            out.depth_m[v, u] = np.inf
+            out.terrain[v, u] = SKY
+            out.object_id[v, u] = -1
+            out.rgb[v, u, 0] = sky_r
+            out.rgb[v, u, 1] = sky_g
+            out.rgb[v, u, 2] = sky_b
+
+
+@numba.njit(cache=True)
+def _march_column(u, grid, view, tables, out):
+    """Fill one column front to back with an exact 2-D DDA; returns the y-buffer (rows < it are sky)."""
+    height = out.depth_m.shape[0]
+    alpha = math.atan((view.cx - (u + 0.5)) / view.fx)
+    cos_a = math.cos(alpha)
+    dx = math.cos(view.yaw + alpha)
+    dy = math.sin(view.yaw + alpha)
+    # Clip the ray to the grid rectangle; a camera outside enters through an x or a y face.
+    t_start, t_end, _ = _clip(grid.origin_x, grid.n_cols * grid.cell_m, view.x, dx, 0.0, view.max_range_m)
+    t_start, t_end, y_entry = _clip(grid.origin_y, grid.n_rows * grid.cell_m, view.y, dy, t_start, t_end)
+    if t_start >= t_end:
+        return height
+    face = _TOP if t_start <= 0.0 else (_FACE_Y if y_entry else _FACE_X)
+    col = min(max(math.floor((view.x + dx * t_start - grid.origin_x) / grid.cell_m), 0), grid.n_cols - 1)
+    row = min(max(math.floor((view.y + dy * t_start - grid.origin_y) / grid.cell_m), 0), grid.n_rows - 1)
+    step_c, t_delta_x, t_next_x = _dda_axis(view.x - grid.origin_x, dx, col, grid.cell_m)
+    step_r, t_delta_y, t_next_y = _dda_axis(view.y - grid.origin_y, dy, row, grid.cell_m)
+    ybuf = height
+    slope_ca, t_stop = _thresholds(ybuf, view, grid.max_top_m, cos_a, t_end)
+    r_in = t_start
+    while True:
+        next_face = _FACE_X if t_next_x < t_next_y else _FACE_Y
+        r_out = max(min(min(t_next_x, t_next_y), t_end), r_in)  # max: a ray starting on a cell edge
+        cell = row * grid.n_cols + col
+        drop = view.z - grid.top_m[cell]
+        # Division-free pre-test, a superset of the exact test in _first_row: can this column reach
+        # above the y-buffer, at its nearer distance (top above the camera) or farther (below)?
+        if drop <= slope_ca * (r_out if drop > 0.0 else r_in) + 1e-9:
+            new_ybuf = _first_row(drop, r_in, r_out, view, cos_a, height)
+            if new_ybuf < ybuf:
+                _fill(u, new_ybuf, ybuf, cell, row, col, face, r_in, cos_a, grid, view, tables, out)
+                ybuf = new_ybuf
+                if ybuf <= 0:
+                    break
+                slope_ca, t_stop = _thresholds(ybuf, view, grid.max_top_m, cos_a, t_end)
+        if r_out >= t_stop:
+            break
+        r_in = r_out
+        face = next_face
+        if next_face == _FACE_X:
+            col += step_c
+            t_next_x += t_delta_x
+            if col < 0 or col >= grid.n_cols:
+                break
+        else:
+            row += step_r
+            t_next_y += t_delta_y
+            if row < 0 or row >= grid.n_rows:
+                break
+    return ybuf
+
+
+@numba.njit(cache=True, inline="always")
+def _clip(origin, size, position, direction, t0, t1):
+    """Slab clip (Liang-Barsky) of the ray interval [t0, t1] to [origin, origin + size) on one axis.
+
+    Returns (t0, t1, entered): ``entered`` is True when this slab moved t0 (the ray enters here)."""
+    if abs(direction) < 1e-12:
+        if position < origin or position >= origin + size:
+            return 1.0, 0.0, False
+        return t0, t1, False
+    ta = (origin - position) / direction
+    tb = (origin + size - position) / direction
+    if ta > tb:
+        ta, tb = tb, ta
+    return max(t0, ta), min(t1, tb), ta > t0
+
+
+@numba.njit(cache=True, inline="always")
+def _dda_axis(position, direction, index, cell_m):
+    """(step, t_delta, t_next) of Amanatides & Woo on one axis, t in metres along the unit ray."""
+    if direction > 1e-12:
+        return 1, cell_m / direction, ((index + 1) * cell_m - position) / direction
+    if direction < -1e-12:
+        return -1, -cell_m / direction, (index * cell_m - position) / direction
+    return 0, _BIG, _BIG
+
+
+@numba.njit(cache=True, inline="always")
+def _first_row(drop, r_in, r_out, view, cos_a, height):
+    """Topmost row whose pixel centre sees a solid column ``drop`` below the camera over [r_in, r_out].
+
+    Row v sees it iff v + 0.5 >= min(row(top, r_in), row(top, r_out)),
+    row(h, r) = cy - fy * (h - cam_z) / (r * cos(alpha))."""
+    r_near = max(r_in, 1e-6)
+    yn_min = min(drop / (r_near * cos_a), drop / (max(r_out, r_near) * cos_a))
+    v = view.cy + view.fy * yn_min - 0.5
+    if v <= 0.0:
+        return 0
+    if v >= height:
+        return height
+    return math.ceil(v)
+
+
+@numba.njit(cache=True, inline="always")
+def _thresholds(ybuf, view, max_top_m, cos_a, t_end):
+    """(slope_ca, t_stop) for the y-buffer ``ybuf``.
+
+    A cell whose top is ``drop`` below the camera can fill row ybuf - 1 iff
+    drop / r <= slope_ca = (ybuf - 0.5 - cy) / fy * cos(alpha) at its nearer (drop < 0) or farther
+    (drop > 0) distance r. ``t_stop``: beyond it no cell (top <= max_top_m) can, so the column ends."""
+    slope_ca = (ybuf - 0.5 - view.cy) / view.fy * cos_a
+    drop = view.z - max_top_m
+    if slope_ca >= 0.0:
+        return slope_ca, t_end  # rows below the horizon: far flat ground can still fill them
+    if drop >= 0.0:
+        return slope_ca, -1.0  # all tops are below the camera and the y-buffer is above the horizon
+    return slope_ca, min(t_end, drop / slope_ca * (1.0 + 1e-9) + 1e-9)
+
+
+@numba.njit(cache=True, inline="always")
+def _texture(row, col):
+    """Deterministic per-cell brightness factor in [1 - TEXTURE_AMPLITUDE, 1 + TEXTURE_AMPLITUDE]."""
+    h = (row * 374761393 + col * 668265263) & 0xFFFFFFFF
+    h = ((h ^ (h >> 13)) * 1274126177) & 0xFFFFFFFF
+    h = h ^ (h >> 16)
+    return 1.0 + TEXTURE_AMPLITUDE * ((h & 0xFFFF) / 32767.5 - 1.0)
+
+
+@numba.njit(cache=True)
+def _fill(u, v_begin, v_end, cell, row, col, face, r_in, cos_a, grid, view, tables, out):
+    """Write rows [v_begin, v_end) of column u: depth, labels and shaded, hazy colour of one cell.
+
+    A pixel whose ray is above the top at r_in meets the top plane inside the cell, at z-depth
+    (cam_z - top) / yn; the others hit the vertical front face at r_in, z-depth r_in * cos(alpha)."""
+    label = grid.terrain[cell]
+    obj = grid.object_id[cell]
+    palette = tables.object_rgb if obj >= 0 else tables.terrain_rgb
+    index = obj if obj >= 0 else label
+    base_r, base_g, base_b = palette[index, 0], palette[index, 1], palette[index, 2]
+    texture = _texture(row, col)
+    face_shade = 1.0 if face == _TOP else (FACE_SHADE_X if face == _FACE_X else FACE_SHADE_Y)
+    drop = view.z - grid.top_m[cell]
+    depth_face = r_in * cos_a
+    haze_per_depth = HAZE_SAMPLES_PER_M / cos_a
+    last = tables.haze.size - 1
+    for v in range(v_begin, v_end):
+        slope = tables.yn[v]
+        if slope > 0.0 and drop > slope * depth_face:
+            depth = max(drop * tables.inv_yn[v], depth_face)
+            shade = texture
+        else:
+            depth = depth_face
+            shade = texture * face_shade
+        fog = tables.haze[min(int(depth * haze_per_depth), last)]
+        keep = shade * (1.0 - fog)
+        out.depth_m[v, u] = depth
+        out.terrain[v, u] = label
+        out.object_id[v, u] = obj
+        out.rgb[v, u, 0] = _to_u8(base_r * keep + SKY_HORIZON_RGB[0] * fog)
+        out.rgb[v, u, 1] = _to_u8(base_g * keep + SKY_HORIZON_RGB[1] * fog)
+        out.rgb[v, u, 2] = _to_u8(base_b * keep + SKY_HORIZON_RGB[2] * fog)
+
+
+@numba.njit(cache=True, inline="always")
+def _to_u8(value):
+    return np.uint8(min(max(value + 0.5, 0.0), 255.0))

@@ -1,0 +1,217 @@
+"""The episode runner, episode sampling and the Gymnasium env on a small hand-built world."""
+
+import math
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from taric.config import TaricConfig
+from taric.navigator import TaricNavigator
+from taric.sim import ENV_ID
+from taric.sim.episode import Episode, EpisodeConfig, run_episode
+from taric.sim.episodes import load_episodes, sample_episode, save_episodes
+from taric.sim.perception import SimPerception
+from taric.sim.world import NO_OBJECT, Terrain, World, WorldObject
+
+SMALL = EpisodeConfig(camera_width=160, camera_height=120, time_budget_s=400.0, perception_jitter_s=0.0)
+
+
+@pytest.fixture(scope="module")
+def world() -> World:
+    """300 m x 120 m of pavement with a 3 m red door at (250, 60), a lake in the south-east."""
+    shape = (240, 600)
+    terrain = np.full(shape, Terrain.PAVED, dtype=np.uint8)
+    top = np.zeros(shape, np.float32)
+    object_id = np.full(shape, NO_OBJECT, np.int32)
+    terrain[118:122, 500:504] = Terrain.BUILDING
+    top[118:122, 500:504] = 3.0
+    object_id[118:122, 500:504] = 0
+    terrain[:40, 300:] = Terrain.WATER
+    return World(
+        name="test",
+        seed=0,
+        cell_m=0.5,
+        origin_m=(0.0, 0.0),
+        terrain=terrain,
+        ground_m=np.zeros(shape, np.float32),
+        top_m=top,
+        object_id=object_id,
+        objects=[
+            WorldObject(
+                "red library entrance",
+                "poi",
+                (251.0, 60.0, 1.5),
+                (220, 30, 30),
+                ("red", "library", "entrance"),
+            )
+        ],
+    )
+
+
+def episode_in(world: World, start=(60.0, 60.0, 0.0)) -> Episode:
+    return Episode(
+        scene="test",
+        scene_seed=0,
+        index=0,
+        platform="scout_mini",
+        start_xy_yaw=start,
+        goal_index=0,
+        instruction="Go to the red library entrance. Follow the road.",
+        goal_phrase="red library entrance",
+        exploration_phrase="Follow the road.",
+        shortest_path_m=188.0,
+    )
+
+
+class Scripted:
+    """A guidance source that records what it was given and steers as told."""
+
+    def __init__(self, heading_rad=None, turn=False):
+        from taric.types import Guidance
+
+        self.captures, self.updates, self.guided = [], [], []
+        self._guidance = Guidance(
+            stamp_s=0.0,
+            visible=False,
+            mode="exploration",
+            bearing_rad=heading_rad,
+            heading_rad=heading_rad,
+            turn_in_place=turn,
+            turn_target_rad=heading_rad if turn else None,
+            focus_px=None,
+            memory_mean=None,
+            memory_uncertainty=None,
+            cone_half_angle_rad=None,
+            traversable=np.ones(10, bool),
+            sector_mean=np.ones(10),
+            sector_std=np.zeros(10),
+        )
+
+    def reset(self, instruction):
+        self.instruction = instruction
+
+    def perceive(self, obs):
+        self.captures.append((obs.stamp_s, obs.world_from_base.copy()))
+        return obs
+
+    def update(self, obs):
+        self.updates.append(obs.stamp_s)
+        return self._guidance
+
+    def guide(self, world_from_base):
+        self.guided.append(world_from_base.copy())
+        return self._guidance
+
+
+def test_taric_reaches_a_goal_in_the_open(world) -> None:
+    rng = np.random.default_rng(0)
+    navigator = TaricNavigator(TaricConfig(), SimPerception(world, rng), SMALL.camera(), rng)
+    result = run_episode(world, episode_in(world), navigator, np.random.default_rng(1), SMALL)
+    assert result.termination == "success" and result.success
+    assert result.final_distance_m < 3.0
+    assert result.path_length_m >= 188.0 - 3.0
+    assert result.visible.mean() > 0.5  # the door is in the open
+    assert result.perception_updates > 10
+
+
+def test_results_are_applied_with_their_capture_pose(world) -> None:
+    source = Scripted(heading_rad=0.0)
+    config = EpisodeConfig(camera_width=160, camera_height=120, time_budget_s=30.0, perception_jitter_s=0.0)
+    run_episode(world, episode_in(world), source, np.random.default_rng(0), config)
+    assert source.instruction.startswith("Go to the red library entrance")
+    stamps = [stamp for stamp, _ in source.captures]
+    np.testing.assert_allclose(np.diff(stamps), config.perception_period_s, atol=1e-6)
+    # each update comes perception_latency_s after its capture, with that capture's observation
+    np.testing.assert_allclose(source.updates, stamps[: len(source.updates)], atol=1e-9)
+    x_at_capture = [pose[0, 3] for _, pose in source.captures]
+    assert x_at_capture[2] > x_at_capture[1]  # the robot moved between captures (after the first result)
+
+
+def test_takeover_ends_the_episode(world) -> None:
+    source = Scripted(heading_rad=-math.pi / 2)  # south, into the lake
+    result = run_episode(
+        world, episode_in(world, start=(200.0, 40.0, -math.pi / 2)), source, np.random.default_rng(0), SMALL
+    )
+    assert result.termination == "takeover" and not result.success
+
+
+def test_timeout_at_the_budget(world) -> None:
+    source = Scripted(heading_rad=1.0, turn=True)  # spins in place forever
+    config = EpisodeConfig(camera_width=160, camera_height=120, time_budget_s=20.0)
+    result = run_episode(world, episode_in(world), source, np.random.default_rng(0), config)
+    assert result.termination == "timeout"
+    assert result.duration_s == pytest.approx(20.1, abs=0.11)
+    assert result.path_length_m == 0.0
+
+
+def test_same_seeds_same_episode(world) -> None:
+    def run():
+        rng = np.random.default_rng(3)
+        navigator = TaricNavigator(
+            TaricConfig(), SimPerception(world, np.random.default_rng(4)), SMALL.camera(), rng
+        )
+        return run_episode(world, episode_in(world), navigator, np.random.default_rng(5), SMALL).steps
+
+    assert run() == run()
+
+
+def test_sample_episode_is_deterministic_and_in_range(world, tmp_path) -> None:
+    first = sample_episode(
+        world, "scout_mini", 3, seed=1, min_distance_m=100.0, max_distance_m=200.0, config=SMALL
+    )
+    again = sample_episode(
+        world, "scout_mini", 3, seed=1, min_distance_m=100.0, max_distance_m=200.0, config=SMALL
+    )
+    assert first == again
+    other = sample_episode(
+        world, "scout_mini", 4, seed=1, min_distance_m=100.0, max_distance_m=200.0, config=SMALL
+    )
+    assert other.start_xy_yaw != first.start_xy_yaw
+    distance = math.dist(first.start_xy_yaw[:2], world.objects[0].position_m[:2])
+    assert 100.0 <= distance <= 200.0
+    assert first.shortest_path_m >= distance - 3.5
+    assert "red library entrance" in first.instruction
+    path = save_episodes([first, other], tmp_path / "episodes.json")
+    assert load_episodes(path) == [first, other]
+
+
+def test_sample_episode_rejects_bad_input(world) -> None:
+    with pytest.raises(ValueError, match="platform"):
+        sample_episode(world, "husky", 0)
+    with pytest.raises(ValueError, match="min_distance_m"):
+        sample_episode(world, "go1", 0, min_distance_m=500.0, max_distance_m=100.0)
+
+
+def test_env_passes_the_gymnasium_checker(world) -> None:
+    env = gymnasium.make(ENV_ID, scene="wild", world=world, episode=episode_in(world), config=SMALL).unwrapped
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=0)
+    assert obs["rgb"].shape == (120, 160, 3)
+    assert info["goal_visible"] is True and info["distance_to_goal_m"] == pytest.approx(191.0)
+    np.testing.assert_allclose(info["gt_pose"], [60.0, 60.0, 0.0])
+    obs, reward, terminated, truncated, info = env.step(
+        {"heading": np.array([0.0], np.float32), "speed": np.array([1.0], np.float32), "mode": 0}
+    )
+    assert reward == pytest.approx(1.0, abs=0.05) and not terminated and not truncated
+    assert obs["odom"][0] == pytest.approx(61.0, abs=0.01)
+    *_, terminated, _, info = env.step(
+        {"heading": np.array([0.0], np.float32), "speed": np.array([0.0], np.float32), "mode": 2}
+    )
+    assert terminated and info["termination"] == "stop"
+
+
+def test_env_rejects_bad_input(world) -> None:
+    with pytest.raises(ValueError, match="scene"):
+        gymnasium.make(ENV_ID, scene="moon", world=world, episode=episode_in(world))
+    with pytest.raises(ValueError, match="platform"):
+        gymnasium.make(ENV_ID, platform="husky", world=world, episode=episode_in(world))
+    with pytest.raises(ValueError, match="episode"):
+        gymnasium.make(ENV_ID, world=world, episode=-1)
+    env = gymnasium.make(ENV_ID, world=world, episode=episode_in(world), config=SMALL).unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step({"heading": np.array([np.nan], np.float32), "speed": np.array([1.0], np.float32), "mode": 0})
+    with pytest.raises(ValueError, match="mode"):
+        env.step({"heading": np.array([0.0], np.float32), "speed": np.array([1.0], np.float32), "mode": 7})

@@ -1,0 +1,495 @@
+"""Sim-grounded perception against synthetic frames with known answers (taric/sim/perception.py).
+
+Frames are a level camera 0.8 m above a ground plane (exact z-depth per pixel, sky above the
+horizon), with objects and walls painted in; no renderer is needed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from taric.config import CueConfig, TaricConfig
+from taric.cues import goal_cue, image_box, pyramid_boxes, tile_boxes
+from taric.geometry import BASE_FROM_OPTICAL, PinholeCamera
+from taric.navigator import TaricNavigator
+from taric.sim.perception import SKY, SimPerception, SimPerceptionConfig, split_goal_route
+from taric.sim.world import Terrain, World, WorldObject
+from taric.traversability import sector_columns_px
+from taric.types import Observation
+
+CAM = PinholeCamera.from_hfov(160, 120, math.radians(90.0))
+HEIGHT_M = 0.8
+GOAL, PAVILION, KIOSK, TOWER, TEACHING = range(5)
+GENERATED = "Go to the red library entrance. Follow the path past the old water tower."
+SEEDS = range(200)
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """The renderer's output, as SimPerception reads it."""
+
+    rgb: np.ndarray
+    depth_m: np.ndarray
+    terrain: np.ndarray
+    object_id: np.ndarray
+
+
+def make_world() -> World:
+    objects = [
+        WorldObject("red library entrance", "poi", (0, 0, 0), (200, 30, 30), ("red", "library", "entrance")),
+        WorldObject("wooden pavilion", "poi", (0, 0, 0), (150, 110, 70), ("wooden", "pavilion")),
+        WorldObject("red kiosk", "distractor", (0, 0, 0), (205, 35, 30), ("red", "kiosk")),
+        WorldObject("old water tower", "landmark", (0, 0, 0), (150, 150, 150), ("old", "water", "tower")),
+        WorldObject("teaching building", "building", (0, 0, 0), (185, 175, 160), ("teaching", "building")),
+    ]
+    zeros = np.zeros((4, 4))
+    return World(
+        name="test",
+        seed=0,
+        cell_m=1.0,
+        origin_m=(0.0, 0.0),
+        terrain=zeros.astype(np.uint8),
+        ground_m=zeros.astype(np.float32),
+        top_m=zeros.astype(np.float32),
+        object_id=np.full((4, 4), -1, dtype=np.int32),
+        objects=objects,
+    )
+
+
+WORLD = make_world()
+
+
+def ground_frame(
+    terrain_of: Callable[[np.ndarray, np.ndarray], np.ndarray] | Terrain = Terrain.PAVED,
+    camera: PinholeCamera = CAM,
+) -> Frame:
+    """Ground plane seen by a level camera; ``terrain_of(x_right_m, z_forward_m)`` or one class."""
+    v, u = np.mgrid[0 : camera.height, 0 : camera.width] + 0.5
+    below = v > camera.cy + 1e-6
+    depth = np.where(below, camera.fy * HEIGHT_M / np.maximum(v - camera.cy, 1e-9), np.inf)
+    x = (u - camera.cx) * depth / camera.fx
+    terrain = np.full(depth.shape, SKY, dtype=np.uint8)
+    if callable(terrain_of):
+        terrain[below] = terrain_of(x[below], depth[below])
+    else:
+        terrain[below] = terrain_of
+    rgb = np.zeros((camera.height, camera.width, 3), dtype=np.uint8)
+    return Frame(rgb, depth.astype(np.float32), terrain, np.full(depth.shape, -1, dtype=np.int32))
+
+
+def paint(
+    frame: Frame, rows: slice, cols: slice, *, obj: int = -1, depth_m: float, terrain: Terrain
+) -> Frame:
+    """A copy of ``frame`` with a solid patch (object, wall) in front of what was there."""
+    depth, classes, ids = frame.depth_m.copy(), frame.terrain.copy(), frame.object_id.copy()
+    depth[rows, cols], classes[rows, cols], ids[rows, cols] = depth_m, terrain, obj
+    return Frame(frame.rgb, depth, classes, ids)
+
+
+def with_goal(n_px: int, frame: Frame | None = None, obj: int = GOAL) -> Frame:
+    """``n_px`` pixels of object ``obj`` at 300 m, filled row by row into a 5-pixel-wide block at
+    rows 48-59, columns 100-104: inside one tile of every pyramid level over the whole image."""
+    frame = frame or ground_frame()
+    ids, depth, classes = frame.object_id.copy(), frame.depth_m.copy(), frame.terrain.copy()
+    rows, cols = 48 + np.arange(n_px) // 5, 100 + np.arange(n_px) % 5
+    ids[rows, cols], depth[rows, cols], classes[rows, cols] = obj, 300.0, Terrain.BUILDING
+    return Frame(frame.rgb, depth, classes, ids)
+
+
+def observe(frame: Frame | None, camera: PinholeCamera = CAM) -> Observation:
+    extras = {} if frame is None else {"frame": frame}
+    world_from_cam = np.eye(4)
+    world_from_cam[:3, :3] = BASE_FROM_OPTICAL
+    world_from_cam[2, 3] = HEIGHT_M
+    rgb = np.zeros((camera.height, camera.width, 3), dtype=np.uint8)
+    return Observation(
+        rgb=rgb,
+        stamp_s=0.0,
+        camera=camera,
+        world_from_cam=world_from_cam,
+        world_from_base=np.eye(4),
+        extras=extras,
+    )
+
+
+def perception(seed: int = 0, **config: float) -> SimPerception:
+    sim = SimPerception(WORLD, np.random.default_rng(seed), SimPerceptionConfig(**config))
+    sim.parse_instruction(GENERATED)
+    return sim
+
+
+EXACT = {"size_log_std": 0.0, "background_std": 0.0, "miss_scale_px": 0.0}
+"""A noise-free config: scores are the model's expected responses plus the background mean."""
+
+
+def goal_pyramid(sim: SimPerception, frame: Frame) -> tuple[np.ndarray, ...]:
+    coarse, mid, fine = sim.score_pyramid(observe(frame), image_box(CAM), sim.phrases.goal)
+    return coarse, mid, fine
+
+
+def gate(sim: SimPerception, frame: Frame) -> bool:
+    return goal_cue(*goal_pyramid(sim, frame), image_box(CAM), CueConfig()).visible
+
+
+# -- instructions --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("instruction", "goal", "goal_index"),
+    [
+        (GENERATED, "red library entrance", GOAL),
+        (
+            "Deliver the package to the red library entrance, follow the path between the teaching "
+            "building and the lawn, through the woods.",
+            "red library entrance",
+            GOAL,
+        ),
+        ("Navigate to the wooden pavilion. Cross the lawn.", "wooden pavilion", PAVILION),
+        ("Walk to the pavilion", "pavilion", PAVILION),
+        (
+            "Find the wooden pavilion across the open lawn. Walk along the pedestrian path, cross the "
+            "grass field while staying near the trees, and continue toward the pavilion ahead.",
+            "wooden pavilion",
+            PAVILION,
+        ),
+        ("Head to the library near the lake. Keep to the road.", "library", GOAL),
+        ("Take me to the red kiosk. Follow the road.", "red kiosk", KIOSK),
+    ],
+)
+def test_parse_instruction_matches_the_goal_object(instruction: str, goal: str, goal_index: int) -> None:
+    sim = SimPerception(WORLD, np.random.default_rng(0))
+    phrases = sim.parse_instruction(instruction)
+    assert phrases.goal == goal
+    assert sim.goal_object() == goal_index
+
+
+def test_parse_instruction_remembers_landmarks_and_terrain_of_the_route() -> None:
+    sim = SimPerception(WORLD, np.random.default_rng(0))
+    phrases = sim.parse_instruction(
+        "Deliver the package to the red library entrance, follow the path between the teaching "
+        "building and the lawn, through the woods."
+    )
+    assert phrases.exploration.startswith("follow the path between the teaching building")
+    assert sim.named_landmarks(phrases.exploration) == (TEACHING,)
+    assert set(sim.named_terrain(phrases.exploration)) == {
+        Terrain.PAVED,
+        Terrain.DIRT,
+        Terrain.GRASS,
+        Terrain.TREE,
+    }
+    # a colour word alone names nothing, and one word of three is not enough for the tower
+    assert sim.named_landmarks("past the red wall and the tower") == ()
+    assert sim.named_landmarks("past the water tower") == (TOWER,)
+
+
+@pytest.mark.parametrize(
+    ("instruction", "goal", "exploration"),
+    [
+        (
+            "Head to the library near the lake. Keep to the road.",
+            "library",
+            "near the lake, Keep to the road.",
+        ),
+        ("Walk to the pavilion past the bridge", "pavilion", "past the bridge"),
+        ("Go to the red library entrance", "red library entrance", "red library entrance"),
+        ("Walk past the lake", "Walk past the lake", "Walk past the lake"),  # no goal phrase: both whole
+    ],
+)
+def test_split_goal_route(instruction: str, goal: str, exploration: str) -> None:
+    phrases = split_goal_route(instruction)
+    assert (phrases.goal, phrases.exploration) == (goal, exploration)
+
+
+def test_unknown_goal_gives_only_background_noise() -> None:
+    sim = SimPerception(WORLD, np.random.default_rng(3))
+    phrases = sim.parse_instruction("Go to the purple castle. Follow the road.")
+    assert phrases.goal == "purple castle"
+    assert sim.goal_object() is None
+    boxes = np.concatenate(pyramid_boxes(image_box(CAM)))
+    with_objects = sim.score_tiles(observe(with_goal(20)), boxes, phrases.goal)
+    sim.rng = np.random.default_rng(3)
+    without = sim.score_tiles(observe(ground_frame()), boxes, phrases.goal)
+    np.testing.assert_array_equal(with_objects, without)  # no object responds at all
+    assert with_objects.max() < 0.2
+
+
+# -- goal tiles ----------------------------------------------------------------------------------
+
+
+def test_goal_tile_scores_highest_at_every_level() -> None:
+    frame = with_goal(20)
+    coarse, mid, fine = goal_pyramid(perception(seed=1), frame)
+    u, v = 102.5, 50.0
+    for scores, (rows, cols) in zip((coarse, mid, fine), ((2, 3), (4, 6), (8, 12)), strict=True):
+        boxes = tile_boxes(image_box(CAM), rows, cols)
+        inside = (boxes[:, 0] <= u) & (u < boxes[:, 2]) & (boxes[:, 1] <= v) & (v < boxes[:, 3])
+        assert np.argmax(scores) == np.flatnonzero(inside)[0]
+        assert scores[inside][0] > 3.0 * np.max(scores[~inside])
+
+
+def test_goal_score_grows_with_pixels_and_saturates() -> None:
+    sim = perception(**EXACT)
+    box = np.array([[96.0, 45.0, 136.0, 60.0]])
+    counts = np.array([0, 1, 2, 4, 8, 16, 32])
+    scores = np.array([sim.score_tiles(observe(with_goal(n)), box, sim.phrases.goal)[0] for n in counts])
+    expected = 0.05 + 0.9 * (1.0 - np.exp(-counts / 6.0))
+    np.testing.assert_allclose(scores, expected, atol=1e-12)
+    assert np.all(np.diff(scores) > 0) and np.all(np.diff(np.diff(scores) / np.diff(counts)) < 0)
+    # with the default noise, the mean still grows and saturates; a tiny goal is a weak, noisy peak
+    noisy = perception(seed=2)
+    samples = np.array(
+        [
+            [noisy.score_tiles(observe(with_goal(n)), box, noisy.phrases.goal)[0] for _ in range(100)]
+            for n in counts
+        ]
+    )
+    means = samples.mean(axis=1)
+    assert np.all(np.diff(means) > 0)
+    assert means[1] < 0.3 and means[-1] > 0.85
+    relative_spread = samples.std(axis=1)[1:] / (means[1:] - 0.05)
+    assert relative_spread[0] > 5.0 * relative_spread[-1]
+
+
+def test_no_visible_goal_is_background_and_fails_the_gate() -> None:
+    sim = perception(seed=4)
+    scores = np.concatenate([np.concatenate(goal_pyramid(sim, ground_frame())) for _ in range(20)])
+    assert abs(scores.mean() - 0.05) < 0.005 and scores.max() < 0.2
+    flat = [gate(perception(seed=s), ground_frame()) for s in SEEDS]
+    clear = [gate(perception(seed=s), with_goal(12)) for s in SEEDS]
+    assert np.mean(flat) < 0.02
+    assert np.mean(clear) > 0.98
+
+
+def test_distractor_responds_between_background_and_goal() -> None:
+    box = np.array([[96.0, 45.0, 136.0, 60.0]])
+
+    def mean_score(frame: Frame, phrase_of: Callable[[SimPerception], str]) -> float:
+        sim = perception(seed=5)
+        return float(np.mean([sim.score_tiles(observe(frame), box, phrase_of(sim))[0] for _ in range(200)]))
+
+    goal = mean_score(with_goal(12, obj=GOAL), lambda sim: sim.phrases.goal)
+    kiosk = mean_score(with_goal(12, obj=KIOSK), lambda sim: sim.phrases.goal)
+    pavilion = mean_score(with_goal(12, obj=PAVILION), lambda sim: sim.phrases.goal)
+    background = mean_score(ground_frame(), lambda sim: sim.phrases.goal)
+    assert background + 0.15 < kiosk < goal - 0.2  # shares the colour and "red"
+    assert abs(pavilion - background) < 0.01  # shares nothing with the goal
+    # the goal object is itself only a distractor when the phrase asks for the kiosk
+    assert mean_score(with_goal(12, obj=GOAL), lambda sim: "red kiosk") < goal - 0.2
+
+
+# -- exploration tiles ---------------------------------------------------------------------------
+
+
+STRIPS = tile_boxes(image_box(CAM), 1, 4)
+
+
+def exploration(frame: Frame, phrase: str | None = None, seed: int = 0) -> np.ndarray:
+    sim = perception(seed=seed)
+    return np.mean(
+        [sim.score_tiles(observe(frame), STRIPS, phrase or sim.phrases.exploration) for _ in range(20)],
+        axis=0,
+    )
+
+
+def test_exploration_follows_the_far_path_not_the_near_one() -> None:
+    def path_turning_left(x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        centre = np.where(z > 8.0, -(z - 8.0), 0.0)  # straight ahead, then 45 degrees to the left
+        return np.where(np.abs(x - centre) < 1.5, Terrain.PAVED, Terrain.GRASS)
+
+    scores = exploration(ground_frame(path_turning_left))
+    assert np.argmax(scores) == 0
+    straight = exploration(ground_frame(lambda x, z: np.where(np.abs(x) < 1.5, Terrain.PAVED, Terrain.GRASS)))
+    assert min(straight[1], straight[2]) > 2.0 * max(straight[0], straight[3])
+    # near pixels count less than far ones: the same patch of path scores lower up close
+    near = exploration(
+        ground_frame(lambda x, z: np.where((z < 5.0) & (x < -0.5), Terrain.PAVED, Terrain.GRASS))
+    )
+    far = exploration(
+        ground_frame(lambda x, z: np.where((z > 20.0) & (x < -10.0), Terrain.PAVED, Terrain.GRASS))
+    )
+    assert near[0] < 0.2 and far[0] > 0.5  # though the near patch has 15 times the pixels of strip 0
+
+
+def test_exploration_follows_named_landmarks_and_terrain_only() -> None:
+    grass = ground_frame(Terrain.GRASS)
+    tower = paint(grass, slice(40, 60), slice(125, 135), obj=TOWER, depth_m=150.0, terrain=Terrain.BUILDING)
+    scores = exploration(tower)
+    assert np.argmax(scores) == 3 and scores[3] > 0.5 and scores[:3].max() < 0.15
+    kiosk = paint(grass, slice(40, 60), slice(125, 135), obj=KIOSK, depth_m=150.0, terrain=Terrain.BUILDING)
+    assert exploration(kiosk).max() < 0.15  # the route does not name the kiosk
+    lake = ground_frame(
+        lambda x, z: np.where((x > 0.05 * z) & (x < 0.4 * z) & (z > 10.0), Terrain.WATER, Terrain.GRASS)
+    )
+    by_lake = exploration(lake, "walk along the lake shore")
+    assert np.argmax(by_lake) == 2
+    assert exploration(lake, "cross the bridge").max() < 0.15
+
+
+# -- sectors -------------------------------------------------------------------------------------
+
+
+def sectors(frame: Frame, seeds=range(30), n: int = 10) -> np.ndarray:
+    """(len(seeds), n) sector scores."""
+    return np.array([perception(seed=s).score_sectors(observe(frame), n) for s in seeds])
+
+
+def sector_columns(i: int, n: int = 10) -> slice:
+    u0, u1 = np.ceil(sector_columns_px(CAM, n)[i] - 0.5).astype(int)
+    return slice(u0, u1)
+
+
+def test_paved_near_field_is_traversable_for_a_wheeled_robot() -> None:
+    assert sectors(ground_frame(Terrain.PAVED)).min() >= 0.7
+
+
+def test_water_and_buildings_block_their_sectors() -> None:
+    frame = ground_frame(Terrain.PAVED)
+    water = frame.terrain.copy()
+    water[70:, sector_columns(2)] = Terrain.WATER
+    frame = Frame(frame.rgb, frame.depth_m, water, frame.object_id)
+    frame = paint(
+        frame, slice(0, 120), sector_columns(7), obj=TEACHING, depth_m=4.0, terrain=Terrain.BUILDING
+    )
+    scores = sectors(frame)
+    assert scores[:, [2, 7]].max() < 0.3
+    assert scores[:, [0, 1, 4, 5, 9]].min() >= 0.7
+
+
+def test_grass_is_for_legged_robots_only() -> None:
+    scores = sectors(ground_frame(Terrain.GRASS))
+    assert abs(scores.mean() - 0.6) < 0.01
+    assert np.mean((scores >= 0.5) & (scores <= 0.7)) > 0.98
+
+
+def test_mixed_grass_and_pavement_is_noisier() -> None:
+    def stripes(x: np.ndarray, z: np.ndarray) -> np.ndarray:  # 0.25 m stripes: both in every sector
+        return np.where(np.floor(x / 0.25) % 2 == 0, Terrain.PAVED, Terrain.GRASS)
+
+    pure = sectors(ground_frame(Terrain.PAVED), seeds=range(100)).std(axis=0)
+    mixed = sectors(ground_frame(stripes), seeds=range(100)).std(axis=0)
+    assert np.all(mixed > 2.0 * pure)
+
+
+def test_curb_at_a_glancing_angle_is_noisier_than_head_on() -> None:
+    def along(x: np.ndarray, z: np.ndarray) -> np.ndarray:  # a curb running away from the camera
+        return np.where(np.abs(x - 0.15 * z) < 0.1, Terrain.CURB, Terrain.PAVED)
+
+    def across(x: np.ndarray, z: np.ndarray) -> np.ndarray:  # a curb across the view, 3 m ahead
+        return np.where(np.abs(z - 3.0) < 0.1, Terrain.CURB, Terrain.PAVED)
+
+    glancing = sectors(ground_frame(along), seeds=range(100), n=5)[:, 2]
+    head_on = sectors(ground_frame(across), seeds=range(100), n=5)[:, 2]
+    assert glancing.std() > 1.5 * head_on.std()
+
+
+def test_no_near_field_is_unknown_and_not_traversable() -> None:
+    sky = ground_frame(Terrain.PAVED)
+    sky = Frame(sky.rgb, np.full_like(sky.depth_m, np.inf), np.full_like(sky.terrain, SKY), sky.object_id)
+    np.testing.assert_array_equal(sectors(sky, seeds=range(3)), 0.0)
+    drop = ground_frame(Terrain.PAVED)  # the ground starts 10 m ahead: a cliff edge
+    depth = np.where(drop.depth_m < 10.0, np.inf, drop.depth_m).astype(np.float32)
+    drop = Frame(
+        drop.rgb, depth, np.where(np.isinf(depth), SKY, drop.terrain).astype(np.uint8), drop.object_id
+    )
+    np.testing.assert_array_equal(sectors(drop, seeds=range(3)), 0.0)
+    wall = paint(ground_frame(), slice(0, 120), slice(0, 160), depth_m=0.5, terrain=Terrain.BUILDING)
+    np.testing.assert_array_equal(sectors(wall, seeds=range(3)), 0.0)
+
+
+# -- contract ------------------------------------------------------------------------------------
+
+
+def test_same_seed_same_scores() -> None:
+    frame = with_goal(5, ground_frame(lambda x, z: np.where(np.abs(x) < 1.0, Terrain.PAVED, Terrain.GRASS)))
+    boxes = np.concatenate(pyramid_boxes(image_box(CAM)))
+
+    def run(seed: int) -> list[np.ndarray]:
+        sim = perception(seed=seed)
+        obs = observe(frame)
+        return [
+            sim.score_tiles(obs, STRIPS, sim.phrases.exploration),
+            sim.score_tiles(obs, boxes, sim.phrases.goal),
+            sim.score_sectors(obs, 10),
+        ]
+
+    for a, b in zip(run(7), run(7), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert not all(np.array_equal(a, b) for a, b in zip(run(7), run(8), strict=True))
+
+
+def test_bad_input_raises_clear_errors() -> None:
+    sim = perception()
+    with pytest.raises(ValueError, match=r"obs.extras\['frame'\]"):
+        sim.score_tiles(observe(None), STRIPS, sim.phrases.goal)
+    with pytest.raises(ValueError, match=r"obs.extras\['frame'\]"):
+        sim.score_sectors(observe(None), 10)
+    small = ground_frame(camera=PinholeCamera.from_hfov(80, 60, math.radians(90.0)))
+    with pytest.raises(ValueError, match=r"frame\.depth_m must have shape"):
+        sim.score_sectors(observe(small), 10)
+    for n in (0, -3, 2.5, True, "10"):
+        with pytest.raises(ValueError, match="n_sectors must be a positive int"):
+            sim.score_sectors(observe(ground_frame()), n)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="boxes_px must have shape"):
+        sim.score_tiles(observe(ground_frame()), np.zeros((3, 3)), sim.phrases.goal)
+    with pytest.raises(ValueError, match="u1 >= u0"):
+        sim.score_tiles(observe(ground_frame()), np.array([[10.0, 0.0, 5.0, 10.0]]), sim.phrases.goal)
+    with pytest.raises(ValueError, match="instruction must be a non-empty str"):
+        sim.parse_instruction("  ")
+    with pytest.raises(ValueError, match="goal_saturation_px must be > 0"):
+        SimPerceptionConfig(goal_saturation_px=0.0)
+    with pytest.raises(ValueError, match="near band"):
+        SimPerceptionConfig(near_min_m=6.0, near_max_m=1.0)
+    with pytest.raises(TypeError, match="rng must be a numpy Generator"):
+        SimPerception(WORLD, 0)  # type: ignore[arg-type]
+
+
+def test_drives_the_navigator_without_failures() -> None:
+    navigator = TaricNavigator(TaricConfig(), perception(), CAM, np.random.default_rng(0))
+    navigator.reset(GENERATED)
+    # paved near field, a lawn beyond, and the route's water tower behind the goal
+    ground = ground_frame(lambda x, z: np.where(z < 8.0, Terrain.PAVED, Terrain.GRASS))
+    tower = paint(ground, slice(30, 60), slice(85, 95), obj=TOWER, depth_m=400.0, terrain=Terrain.BUILDING)
+    guidance = navigator.step(observe(with_goal(20, tower)))
+    assert guidance.perception_ok and guidance.visible and guidance.mode == "goal"
+    assert guidance.traversable.all()
+    assert navigator.stats.perception_failures == 0
+
+
+SMALL = PinholeCamera.from_hfov(16, 12, math.radians(90.0))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    depth=hnp.arrays(
+        np.float32, (12, 16), elements=st.sampled_from([0.0, 0.3, 1.5, 4.0, 20.0, 500.0, np.inf, np.nan])
+    ),
+    terrain=hnp.arrays(np.uint8, (12, 16), elements=st.sampled_from([*map(int, Terrain), SKY, 77])),
+    object_id=hnp.arrays(np.int32, (12, 16), elements=st.integers(-3, len(WORLD.objects) + 2)),
+    boxes=hnp.arrays(np.float64, (7, 4), elements=st.floats(-20.0, 40.0)),
+    phrase=st.sampled_from(["goal", "exploration", "walk to the red pond by the old tower"]),
+    n_sectors=st.integers(1, 12),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_scores_are_always_finite_unit_values_of_the_right_length(
+    depth, terrain, object_id, boxes, phrase, n_sectors, seed
+) -> None:
+    sim = perception(seed=seed)
+    phrase = {"goal": sim.phrases.goal, "exploration": sim.phrases.exploration}.get(phrase, phrase)
+    obs = observe(Frame(np.zeros((12, 16, 3), np.uint8), depth, terrain, object_id), SMALL)
+    boxes = np.concatenate(
+        [np.minimum(boxes[:, :2], boxes[:, 2:]), np.maximum(boxes[:, :2], boxes[:, 2:])], 1
+    )
+    for scores, n in (
+        (sim.score_tiles(obs, boxes, phrase), 7),
+        (sim.score_sectors(obs, n_sectors), n_sectors),
+    ):
+        assert scores.shape == (n,)
+        assert np.all(np.isfinite(scores)) and np.all((scores >= 0.0) & (scores <= 1.0))

@@ -347,6 +347,8 @@ def test_rejects_cameras_that_are_not_level_and_bad_poses() -> None:
     level = level_camera_pose(5.0, -95.0, 0.3, 1.0)
     with pytest.raises(ValueError, match="pitched by 5 deg"):
         renderer.render(rotated(level, 0, math.radians(5.0)))
+    with pytest.raises(ValueError, match=r"pitched by -2 deg \(\+ = up\)"):
+        renderer.render(rotated(level, 0, math.radians(-2.0)))
     with pytest.raises(ValueError, match="rolled by -3 deg"):
         renderer.render(rotated(level, 2, math.radians(-3.0)))
     with pytest.raises(ValueError, match="rolled by 180 deg"):

@@ -34,13 +34,17 @@ def small(request) -> World:
     return make_scene(request.param, 0, size_m=SMALL_M)
 
 
+GENERATION_S: dict[str, float] = {}
+"""Full-size generation times, printed by ``test_full_size_generation_and_load_times``."""
+
+
 @pytest.fixture(scope="module")
 def full() -> dict[str, World]:
     worlds = {}
     for name in SCENES:
         start = time.perf_counter()
         worlds[name] = make_scene(name, 0)
-        print(f"\n{name}: 1.6 km x 1.6 km generated in {time.perf_counter() - start:.2f} s")
+        GENERATION_S[name] = time.perf_counter() - start
     return worlds
 
 
@@ -357,12 +361,17 @@ def test_unreadable_cache_is_regenerated(tmp_path) -> None:
     assert len(World.load(path).pois) == 3
 
 
-def test_full_size_load_time(full: dict[str, World], tmp_path, capsys) -> None:
+def test_full_size_generation_and_load_times(full: dict[str, World], tmp_path, capsys) -> None:
+    """Prints the times (speed is the benchmark's business, see benchmarks/bench_scenes.py)."""
     for name, world in full.items():
         path = world.save(tmp_path / f"{name}.npz")
         start = time.perf_counter()
         loaded = World.load(path)
         elapsed = time.perf_counter() - start
         with capsys.disabled():
-            print(f"\n{name}: 1.6 km x 1.6 km loaded in {elapsed:.3f} s ({path.stat().st_size / 1e6:.0f} MB)")
+            print(
+                f"\n{name} 1.6 km x 1.6 km: generated in {GENERATION_S[name]:.2f} s, "
+                f"loaded in {elapsed:.3f} s ({path.stat().st_size / 1e6:.0f} MB)"
+            )
         np.testing.assert_array_equal(loaded.terrain, world.terrain)
+        assert loaded.objects == world.objects

@@ -12,17 +12,22 @@ ABLATIONS = ("full", "no_cue_extraction", "2d_memory", "no_grounding", "paper_bo
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from taric.demo import run_demo
+    from taric.sim.demo import run_sim_demo
 
     config = TaricConfig.for_platform(args.platform).ablation(args.ablation)
-    result = run_demo(seed=args.seed, max_steps=args.max_steps, config=config, verbose=not args.quiet)
-    outcome = "SUCCESS" if result.success else "FAILURE"
-    print(
-        f"{outcome}: {result.steps} steps, final distance {result.final_distance_m:.1f} m, "
-        f"path {result.path_length_m:.1f} m, entered pond: {result.entered_pond}, "
-        f"modes {result.modes}, perception failures {result.perception_failures}"
+    perception = build_vlm(args) if args.vlm else None
+    output = run_sim_demo(
+        scene=args.scene,
+        platform=args.platform,
+        episode=args.episode,
+        seed=args.seed,
+        out_dir=args.out,
+        config=config,
+        perception=perception,
+        verbose=not args.quiet,
     )
-    return 0 if result.success else 1
+    print(output.summary())
+    return 0
 
 
 def add_vlm_flags(parser: argparse.ArgumentParser, required: bool = False) -> None:
@@ -95,12 +100,20 @@ def _perceive(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="taric", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
-    demo = commands.add_parser("demo", help="run a scripted planar episode of the navigator")
-    demo.add_argument("--seed", type=int, default=0, help="seed of the perception noise and the memory")
+    demo = commands.add_parser("demo", help="run one simulated episode and write a PNG of it")
+    demo.add_argument("--scene", choices=("wild", "suburban"), default="wild")
     demo.add_argument("--platform", choices=sorted(PLATFORM_TAU_TRAV), default="scout_mini")
+    demo.add_argument("--episode", type=int, default=0, help="episode index of the set --seed")
+    demo.add_argument(
+        "--seed", type=int, default=0, help="seed of the episode set and of every random stream"
+    )
     demo.add_argument("--ablation", choices=ABLATIONS, default="full")
-    demo.add_argument("--max-steps", type=int, default=600, help="step budget (one step = 1 s)")
+    demo.add_argument("--out", default="runs/demo", help="folder for demo.png")
+    demo.add_argument(
+        "--time-budget-s", type=float, help="simulated time budget (default: from the shortest path)"
+    )
     demo.add_argument("--quiet", action="store_true", help="print only the outcome")
+    add_vlm_flags(demo)
     demo.set_defaults(run=_demo)
 
     perceive = commands.add_parser("perceive", help="run one perception step of a real VLM on an image")

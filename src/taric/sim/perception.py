@@ -69,10 +69,12 @@ is high for a curb seen at a glancing angle (running away from the camera).
 from __future__ import annotations
 
 import math
+import operator
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -122,6 +124,10 @@ _GROUND[[Terrain.PAVED, Terrain.DIRT, Terrain.GRASS, Terrain.ROUGH, Terrain.CURB
 _TRAVERSABILITY = np.zeros(256, dtype=np.float64)
 for _terrain, _info in TERRAIN.items():
     _TRAVERSABILITY[_terrain] = _info.traversability
+_BY_TRAVERSABILITY = np.argsort(_TRAVERSABILITY, kind="stable")
+"""(256,) terrain values in ascending order of traversability (other values: 0, as water)."""
+_SORTED_TRAVERSABILITY = _TRAVERSABILITY[_BY_TRAVERSABILITY]
+_CURB = int(Terrain.CURB)
 
 _TOKEN = re.compile(r"[a-z0-9]+")
 _GOAL_VERB = re.compile(
@@ -172,10 +178,14 @@ class SimPerceptionConfig:
     landmark_min_overlap: float = 0.5
     """Share of an object's words the exploration phrase must contain to name it."""
     # -- sectors --
-    near_min_m: float = 1.0
-    """Near edge of the near-field depth band, m."""
-    near_max_m: float = 6.0
-    """Far edge of the near-field depth band, m."""
+    near_min_m: float = 2.0
+    """Near edge of the near-field depth band, m. Not ~1 m: the navigator applies a result 2.8 s after
+    its capture and the next one arrives 2.8 s later, so at ~1 m/s the robot is 3-6 m past the capture
+    pose before it can act on it; a band that starts further out keeps the grounding predictive (paper
+    failure mode 4: the reactive horizon is bounded by the VLM refresh)."""
+    near_max_m: float = 12.0
+    """Far edge of the near-field depth band, m: the band reaches ~6 m beyond where the robot can
+    still act on the scores (was 6 m, which the robot had mostly passed by then)."""
     near_field_fraction: float = 0.5
     """Sectors look at this lower fraction of the image (as ``VLMConfig.near_field_fraction``)."""
     min_near_share: float = 0.05
@@ -319,6 +329,7 @@ class SimPerception(Perception):
         self._colours = np.array([o.colour for o in world.objects], dtype=np.float64).reshape(-1, 3)
         self.phrases: Phrases | None = None
         self._models: dict[str, _PhraseModel] = {}
+        self._frame_cache: _FrameData | None = None
 
     # -- instruction -----------------------------------------------------------------------------
 
@@ -414,37 +425,30 @@ class SimPerception(Perception):
     ) -> NDArray[np.float64]:
         if not isinstance(phrase, str) or not phrase.strip():
             raise ValueError(f"phrase must be a non-empty str, actual value: {phrase!r}")
-        depth, terrain, object_id = _frame_arrays(obs, len(self.world.objects))
+        frame = self._frame(obs)
         bounds = _pixel_bounds(boxes_px, obs.camera.width, obs.camera.height)
+        cells = _Cells.of(bounds, obs.camera.width, obs.camera.height)
         model = self._model(phrase)
         evidence = np.zeros(len(bounds))
         if model.use_goal:
-            evidence = self._goal_evidence(object_id, bounds, model)
+            evidence = self._goal_evidence(frame, cells, model)
         if model.use_exploration:
-            exploration = self._exploration_evidence(depth, terrain, object_id, bounds, model)
+            exploration = self._exploration_evidence(frame, bounds, cells, model)
             evidence = 1.0 - (1.0 - evidence) * (1.0 - exploration)
         background = self.rng.normal(self.config.background_mean, self.config.background_std, len(bounds))
         return np.clip(np.nan_to_num(evidence + background), 0.0, 1.0)
 
-    def _goal_evidence(
-        self, object_id: NDArray[np.int32], bounds: NDArray[np.int64], model: _PhraseModel
-    ) -> NDArray[np.float64]:
+    def _goal_evidence(self, frame: _FrameData, cells: _Cells, model: _PhraseModel) -> NDArray[np.float64]:
         """Noisy OR over the objects of e_ij = seen_ij a_j s_max (1 - exp(-n_ij exp(eps_ij) / n0))."""
         cfg = self.config
-        present = np.bincount(object_id.ravel() + 1, minlength=len(model.gain) + 1)[1:] > 0
-        relevant = np.flatnonzero(present & (model.gain > 0.0))
-        if relevant.size == 0 or len(bounds) == 0:
-            return np.zeros(len(bounds))
-        compact = np.zeros(len(model.gain) + 1, dtype=np.int64)  # object id + 1 -> 1..k, 0 irrelevant
-        compact[relevant + 1] = np.arange(1, relevant.size + 1)
-        labels = compact[object_id + 1]
-        counts = np.stack(
-            [
-                np.bincount(labels[v0:v1, u0:u1].ravel(), minlength=relevant.size + 1)[1:]
-                for u0, v0, u1, v1 in bounds
-            ],
-            axis=1,
-        ).astype(np.float64)  # (k, N)
+        n_boxes = len(cells.corners)
+        relevant = np.flatnonzero(frame.present & (model.gain > 0.0))
+        if relevant.size == 0 or n_boxes == 0:
+            return np.zeros(n_boxes)
+        cell_counts = _object_cell_counts(
+            frame.pixel_order, frame.pixel_start, relevant, frame.width, cells.row_cell, cells.col_cell, *cells.shape
+        )
+        counts = cells.box_sums(cell_counts).astype(np.float64)  # (k, N): n_ij, exact integer sums
         seen = self.rng.random(counts.shape) >= np.exp(-counts / max(cfg.miss_scale_px, 1e-12))
         size = counts * np.exp(self.rng.normal(0.0, cfg.size_log_std, counts.shape))
         strength = seen * model.gain[relevant, None] * cfg.goal_max_score
@@ -452,18 +456,23 @@ class SimPerception(Perception):
         return 1.0 - np.prod(1.0 - response, axis=0)
 
     def _exploration_evidence(
-        self,
-        depth: NDArray[np.float64],
-        terrain: NDArray[np.uint8],
-        object_id: NDArray[np.int32],
-        bounds: NDArray[np.int64],
-        model: _PhraseModel,
+        self, frame: _FrameData, bounds: NDArray[np.int64], cells: _Cells, model: _PhraseModel
     ) -> NDArray[np.float64]:
         """e_i = s_max_e (1 - exp(-f_i exp(eps_i) / f0)), f_i the depth-weighted named-pixel share."""
         cfg = self.config
-        named = model.terrain[terrain] | model.landmark[object_id + 1]
-        weight = np.minimum(1.0, depth / cfg.far_depth_m) ** cfg.far_weight_power
-        sums = _box_sums(_integral(np.where(named, weight, 0.0)[None]), bounds)[0]
+        cell_sums = _named_weight_cells(
+            frame.depth_m,
+            frame.terrain,
+            frame.object_id,
+            model.terrain,
+            model.landmark,
+            cfg.far_depth_m,
+            cfg.far_weight_power,
+            cells.row_cell,
+            cells.col_cell,
+            *cells.shape,
+        )
+        sums = np.maximum(cells.box_sums(cell_sums[None])[0], 0.0)  # sums of weights >= 0: no round-off below
         area = (bounds[:, 2] - bounds[:, 0]) * (bounds[:, 3] - bounds[:, 1])
         share = np.divide(sums, area, out=np.zeros(len(bounds)), where=area > 0)
         share = share * np.exp(self.rng.normal(0.0, cfg.size_log_std, len(bounds)))
@@ -474,54 +483,114 @@ class SimPerception(Perception):
     def score_sectors(self, obs: Observation, n_sectors: int) -> NDArray[np.float64]:
         if isinstance(n_sectors, bool) or not isinstance(n_sectors, (int, np.integer)) or n_sectors < 1:
             raise ValueError(f"n_sectors must be a positive int, actual value: {n_sectors!r}")
-        depth, terrain, _ = _frame_arrays(obs, len(self.world.objects))
+        frame = self._frame(obs)
         cfg = self.config
-        top = math.ceil(obs.camera.height * (1.0 - cfg.near_field_fraction) - 0.5)
-        depth, terrain = depth[top:], terrain[top:]
-        in_band = (depth >= cfg.near_min_m) & (depth <= cfg.near_max_m) & (terrain != SKY)
+        top = max(0, math.ceil(obs.camera.height * (1.0 - cfg.near_field_fraction) - 0.5))
         columns = np.clip(np.ceil(sector_columns_px(obs.camera, n_sectors) - 0.5), 0, obs.camera.width)
-        base = np.zeros(n_sectors)
-        std = np.zeros(n_sectors)
-        known = np.zeros(n_sectors, dtype=bool)
-        for i, (u0, u1) in enumerate(columns.astype(np.int64)):
-            band = in_band[:, u0:u1]
-            if band.sum() < max(1.0, cfg.min_near_share * band.size):
-                continue
-            known[i] = True
-            base[i], std[i] = self._sector_statistics(terrain[:, u0:u1][band], depth[:, u0:u1][band])
+        columns = columns.astype(np.int64).reshape(n_sectors, 2)
+        counts, curb_min_m, curb_max_m = _sector_counts(
+            frame.depth_m, frame.terrain, top, columns, cfg.near_min_m, cfg.near_max_m
+        )
+        region = (obs.camera.height - top) * np.maximum(0, columns[:, 1] - columns[:, 0])
+        known = counts.sum(axis=1) >= np.maximum(1.0, cfg.min_near_share * region)
+        base, std = self._sector_statistics(counts, curb_max_m - curb_min_m)
         noise = self.rng.standard_normal(n_sectors)
         return np.where(known, np.clip(base + std * noise, 0.0, 1.0), 0.0)
 
     def _sector_statistics(
-        self, classes: NDArray[np.uint8], depth: NDArray[np.float64]
-    ) -> tuple[float, float]:
-        """(mean-quantile blend, noise std sigma_i) of one sector's near-field pixels."""
+        self, counts: NDArray[np.int64], curb_span_m: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(mean-quantile blend, noise std sigma_i) of each sector from its near-field class counts
+        (S, 256) and the depth span of its curb pixels; meaningless where a sector has no pixels."""
         cfg = self.config
-        values = _TRAVERSABILITY[classes]
-        blend = (1.0 - cfg.quantile_weight) * values.mean() + cfg.quantile_weight * np.quantile(
-            values, cfg.low_quantile
+        n = np.maximum(counts.sum(axis=1), 1)
+        mean = counts @ _TRAVERSABILITY / n
+        blend = (1.0 - cfg.quantile_weight) * mean + cfg.quantile_weight * _class_quantile(
+            counts, n, cfg.low_quantile
         )
-        ground = _GROUND[classes]
-        impurity = 0.0
-        if ground.any():
-            shares = np.bincount(classes[ground], minlength=256) / ground.sum()
-            impurity = ground.mean() * (1.0 - float(np.sum(shares**2)))
-        curb = classes == Terrain.CURB
-        glance = 0.0
-        if curb.any():
-            span = float(np.ptp(depth[curb])) / (cfg.near_max_m - cfg.near_min_m)
-            glance = min(1.0, curb.mean() / cfg.curb_share_ref) * min(1.0, span)
+        ground_counts = counts[:, _GROUND]
+        n_ground = ground_counts.sum(axis=1)
+        shares = ground_counts / np.maximum(n_ground, 1)[:, None]
+        impurity = np.where(n_ground > 0, n_ground / n * (1.0 - np.sum(shares**2, axis=1)), 0.0)
+        n_curb = counts[:, Terrain.CURB]
+        span = curb_span_m / (cfg.near_max_m - cfg.near_min_m)
+        glance = np.fmin(1.0, n_curb / n / cfg.curb_share_ref) * np.fmin(1.0, span)  # fmin: as min(1, nan)
+        glance = np.where(n_curb > 0, glance, 0.0)
         sigma = cfg.sector_std + cfg.mixed_std * impurity + cfg.curb_std * glance
-        return float(blend), float(sigma)
+        return blend, sigma
+
+    # -- frame plumbing --------------------------------------------------------------------------
+
+    def _frame(self, obs: Observation) -> _FrameData:
+        """The per-frame data of ``obs.extras["frame"]``, built once per frame and cached."""
+        frame, arrays = _frame_arrays(obs)
+        cached = self._frame_cache
+        if cached is not None and cached.source is frame and all(map(operator.is_, cached.arrays, arrays)):
+            return cached
+        self._frame_cache = _FrameData.build(frame, arrays, len(self.world.objects))
+        return self._frame_cache
+
+
+def _class_quantile(counts: NDArray[np.int64], n: NDArray[np.int64], q: float) -> NDArray[np.float64]:
+    """``np.quantile(t, q)`` (method "linear") of the traversabilities t of each row's pixels, from
+    their class counts (S, 256): exact, the same arithmetic on the same two order statistics."""
+    cumulative = np.cumsum(counts[:, _BY_TRAVERSABILITY], axis=1)  # pixels up to each class, sorted by t
+    position = (n - 1) * q
+    top = position >= n - 1
+    lower = np.where(top, n - 1, np.floor(position)).astype(np.int64)
+    upper = np.minimum(lower + 1, n - 1)
+    a = _SORTED_TRAVERSABILITY[np.sum(cumulative <= lower[:, None], axis=1)]  # order statistic t_(lower)
+    b = _SORTED_TRAVERSABILITY[np.sum(cumulative <= upper[:, None], axis=1)]
+    gamma = np.where(top, 0.0, position - lower)
+    return np.where(gamma >= 0.5, b - (b - a) * (1.0 - gamma), a + (b - a) * gamma)  # numpy's _lerp
 
 
 # -- frame plumbing ---------------------------------------------------------------------------------
 
 
-def _frame_arrays(
-    obs: Observation, n_objects: int
-) -> tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.int32]]:
-    """(depth_m, terrain, object_id) of ``obs.extras["frame"]``, checked against the camera."""
+@dataclass(frozen=True, eq=False)
+class _FrameData:
+    """One frame's arrays in kernel-ready dtypes and its object pixels grouped by object."""
+
+    source: object
+    """The frame: held, so that the identity the cache compares is not reused."""
+    arrays: tuple[np.ndarray, ...]
+    """(depth_m, terrain, object_id) as read from the frame."""
+    depth_m: NDArray[np.floating]
+    terrain: NDArray[np.uint8]
+    object_id: NDArray[np.integer]
+    width: int
+    present: NDArray[np.bool_]
+    """(n_objects,) objects with pixels in the frame."""
+    pixel_start: NDArray[np.int64]
+    """(n_objects + 1,) object j's pixels are ``pixel_order[pixel_start[j]:pixel_start[j + 1]]``."""
+    pixel_order: NDArray[np.int64]
+    """Flat indices of the pixels of the objects, grouped by object."""
+
+    @classmethod
+    def build(cls, source: object, arrays: tuple[np.ndarray, ...], n_objects: int) -> _FrameData:
+        depth, terrain, object_id = arrays
+        if depth.dtype not in (np.float32, np.float64):
+            depth = depth.astype(np.float64)
+        if object_id.dtype not in (np.int32, np.int64):
+            object_id = object_id.astype(np.int64)
+        object_id = np.ascontiguousarray(object_id)
+        start, order = _group_object_pixels(object_id, n_objects)
+        return cls(
+            source=source,
+            arrays=arrays,
+            depth_m=np.ascontiguousarray(depth),
+            terrain=np.ascontiguousarray(terrain.astype(np.uint8, copy=False)),
+            object_id=object_id,
+            width=object_id.shape[1],
+            present=np.diff(start) > 0,
+            pixel_start=start,
+            pixel_order=order,
+        )
+
+
+def _frame_arrays(obs: Observation) -> tuple[object, tuple[np.ndarray, ...]]:
+    """(frame, (depth_m, terrain, object_id)) of ``obs.extras["frame"]``, checked against the camera."""
     extras = obs.extras if isinstance(obs.extras, Mapping) else {}
     frame = extras.get("frame")
     if frame is None:
@@ -540,12 +609,7 @@ def _frame_arrays(
                 f"frame.{name} must have shape {shape} to match the camera, actual: {array.shape}"
             )
         arrays.append(array)
-    depth = np.asarray(arrays[0], dtype=np.float64)
-    depth = np.where(np.isnan(depth), np.inf, np.maximum(depth, 0.0))
-    terrain = np.asarray(arrays[1]).astype(np.uint8, copy=False)
-    object_id = np.asarray(arrays[2]).astype(np.int64, copy=False)
-    object_id = np.where((object_id >= 0) & (object_id < n_objects), object_id, -1).astype(np.int32)
-    return depth, terrain, object_id
+    return frame, tuple(arrays)
 
 
 def _pixel_bounds(boxes_px: NDArray[np.float64], width: int, height: int) -> NDArray[np.int64]:
@@ -568,15 +632,133 @@ def _pixel_bounds(boxes_px: NDArray[np.float64], width: int, height: int) -> NDA
     return bounds.astype(np.int64)
 
 
-def _integral(images: NDArray) -> NDArray[np.float64]:
-    """Summed-area tables (k, H + 1, W + 1) of images (k, H, W)."""
-    stack = np.asarray(images, dtype=np.float64)
-    table = np.zeros((stack.shape[0], stack.shape[1] + 1, stack.shape[2] + 1))
-    table[:, 1:, 1:] = stack.cumsum(axis=1).cumsum(axis=2)
-    return table
+@dataclass(frozen=True, eq=False)
+class _Cells:
+    """The grid of cells the edges of a set of boxes cut the image into: a box's sum of any per-pixel
+    quantity is a sum over whole cells, read from a summed-area table of the cell sums."""
+
+    row_cell: NDArray[np.int64]
+    """(H,) cell row of each pixel row, -1 where no box reaches."""
+    col_cell: NDArray[np.int64]
+    """(W,) cell column of each pixel column, -1 where no box reaches."""
+    corners: NDArray[np.int64]
+    """(N, 4) edge indices (column u0, row v0, column u1, row v1) of each box."""
+    shape: tuple[int, int]
+    """(rows, columns) of cells."""
+
+    @classmethod
+    def of(cls, bounds: NDArray[np.int64], width: int, height: int) -> _Cells:
+        u_edges, v_edges = np.unique(bounds[:, [0, 2]]), np.unique(bounds[:, [1, 3]])
+        corners = np.stack(
+            [np.searchsorted(u_edges if i % 2 == 0 else v_edges, bounds[:, i]) for i in range(4)], axis=1
+        ).reshape(-1, 4)
+        return cls(
+            row_cell=_cell_index(v_edges, height),
+            col_cell=_cell_index(u_edges, width),
+            corners=corners,
+            shape=(max(0, len(v_edges) - 1), max(0, len(u_edges) - 1)),
+        )
+
+    def box_sums(self, cell_sums: NDArray) -> NDArray:
+        """(k, N) sums over each box of k per-cell quantities (k, rows, columns)."""
+        table = np.zeros((cell_sums.shape[0], self.shape[0] + 1, self.shape[1] + 1), dtype=cell_sums.dtype)
+        table[:, 1:, 1:] = cell_sums.cumsum(axis=1).cumsum(axis=2)
+        u0, v0, u1, v1 = self.corners.T
+        return table[:, v1, u1] - table[:, v0, u1] - table[:, v1, u0] + table[:, v0, u0]
 
 
-def _box_sums(table: NDArray[np.float64], bounds: NDArray[np.int64]) -> NDArray[np.float64]:
-    """(k, N) sums of each image over each box."""
-    u0, v0, u1, v1 = bounds.T
-    return table[:, v1, u1] - table[:, v0, u1] - table[:, v1, u0] + table[:, v0, u0]
+def _cell_index(edges: NDArray[np.int64], size: int) -> NDArray[np.int64]:
+    """Cell of each pixel index 0..size-1 between sorted edges, -1 before the first or from the last."""
+    index = np.searchsorted(edges, np.arange(size), side="right") - 1
+    index[index >= len(edges) - 1] = -1
+    return index
+
+
+# -- kernels ----------------------------------------------------------------------------------------
+# Plain loops over the pixels, compiled by numba (cached on disk). Depth is read as the model sees it:
+# NaN is +inf (nothing there), a negative depth is 0.
+
+
+@numba.njit(cache=True)
+def _group_object_pixels(object_id, n_objects):
+    """(start (n_objects + 1,), order): flat indices of object j's pixels at order[start[j]:start[j + 1]];
+    ids outside [0, n_objects) are no object."""
+    flat = object_id.ravel()
+    start = np.zeros(n_objects + 1, dtype=np.int64)
+    for p in range(flat.size):
+        o = flat[p]
+        if 0 <= o < n_objects:
+            start[o + 1] += 1
+    start = np.cumsum(start)
+    order = np.empty(start[-1], dtype=np.int64)
+    if order.size > 0:
+        fill = start[:-1].copy()
+        for p in range(flat.size):
+            o = flat[p]
+            if 0 <= o < n_objects:
+                order[fill[o]] = p
+                fill[o] += 1
+    return start, order
+
+
+@numba.njit(cache=True)
+def _object_cell_counts(order, start, objects, width, row_cell, col_cell, n_rows, n_cols):
+    """(k, rows, columns) pixel counts of each of the k ``objects`` in each cell."""
+    counts = np.zeros((objects.size, n_rows, n_cols), dtype=np.int64)
+    for k in range(objects.size):
+        j = objects[k]
+        for i in range(start[j], start[j + 1]):
+            r = row_cell[order[i] // width]
+            c = col_cell[order[i] % width]
+            if r >= 0 and c >= 0:
+                counts[k, r, c] += 1
+    return counts
+
+
+@numba.njit(cache=True)
+def _named_weight_cells(
+    depth, terrain, object_id, named_terrain, named_object, far_depth_m, power, row_cell, col_cell, n_rows, n_cols
+):
+    """(rows, columns) sums per cell of m_p w(d_p), w(d) = min(1, d / far_depth_m) ** power;
+    ``named_object`` is indexed by object id + 1 (0: no object)."""
+    sums = np.zeros((n_rows, n_cols))
+    n_objects = named_object.size - 1
+    height, width = depth.shape
+    for v in range(height):
+        r = row_cell[v]
+        if r < 0:
+            continue
+        for u in range(width):
+            c = col_cell[u]
+            if c < 0:
+                continue
+            o = object_id[v, u]
+            if not (named_terrain[terrain[v, u]] or (0 <= o < n_objects and named_object[o + 1])):
+                continue
+            d = np.float64(depth[v, u])
+            x = 1.0 if d != d else min(1.0, max(d, 0.0) / far_depth_m)
+            sums[r, c] += x**power
+    return sums
+
+
+@numba.njit(cache=True)
+def _sector_counts(depth, terrain, top, columns, near_min_m, near_max_m):
+    """Per sector (columns (S, 2), rows from ``top``): (S, 256) counts of the near-field pixels of
+    each class, and the least and greatest depth of its curb pixels (+inf, -inf if none)."""
+    n_sectors = columns.shape[0]
+    counts = np.zeros((n_sectors, 256), dtype=np.int64)
+    curb_min_m = np.full(n_sectors, np.inf)
+    curb_max_m = np.full(n_sectors, -np.inf)
+    for i in range(n_sectors):
+        for v in range(top, depth.shape[0]):
+            for u in range(columns[i, 0], columns[i, 1]):
+                t = terrain[v, u]
+                d = np.float64(depth[v, u])
+                d = np.inf if d != d else max(d, 0.0)
+                if t == SKY or d < near_min_m or d > near_max_m:
+                    continue
+                counts[i, t] += 1
+                if t == _CURB:
+                    curb_min_m[i] = min(curb_min_m[i], d)
+                    curb_max_m[i] = max(curb_max_m[i], d)
+    return counts, curb_min_m, curb_max_m

@@ -210,7 +210,8 @@ def _check_level(world_from_cam: NDArray[np.float64]) -> None:
     roll_rad = math.atan2(-float(rotation[2, 0]), -float(rotation[2, 1]))
     problems = []
     if abs(sin_pitch) > LEVEL_TOL:
-        problems.append(f"pitched by {math.degrees(math.asin(min(1.0, abs(sin_pitch)))):.6g} deg")
+        pitch_deg = math.degrees(math.asin(min(1.0, max(-1.0, sin_pitch))))
+        problems.append(f"pitched by {pitch_deg:.6g} deg (+ = up)")
     if abs(math.sin(roll_rad)) > LEVEL_TOL or math.cos(roll_rad) < 0.0:
         problems.append(f"rolled by {math.degrees(roll_rad):.6g} deg")
     if problems:

@@ -6,7 +6,9 @@ goals: 1.5-3.5 m wide, 2-4 m tall, a paved or dirt plaza around them), distracto
 or a colour with a goal (kind ``"distractor"``), and named route landmarks (kind ``"landmark"``) an
 instruction can mention. Solid landmarks (buildings, bridge decks) own their cells in ``object_id``;
 area landmarks (woods, lawn, lake, roads) keep ``object_id`` -1 and are represented by a position at
-their centroid.
+their centroid. Every other solid box is an object too: kind ``"building"`` (houses, garages, the log
+cabin) and, in Wild, kind ``"rock"`` (solid rocks, BUILDING class: ``Terrain`` has no rock class).
+Trees, bushes and curbs are terrain columns without objects. Object names are unique in a scene.
 
 *Wild* (what makes it hard: sparse distant targets, occlusion, detours)
     A river runs south to north through the middle and can be crossed only on three bridges; a lake
@@ -63,7 +65,7 @@ __all__ = [
 ]
 
 SCENES = ("wild", "suburban")
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 """Bump on any change of a generator's output: it is part of the cache file name."""
 DEFAULT_CACHE_DIR = Path("~/.cache/taric/scenes")
 MIN_SIZE_M = 600.0

@@ -16,7 +16,8 @@ other class is a takeover (the episode fails).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import json
+from dataclasses import asdict, dataclass, field
 from enum import IntEnum
 from pathlib import Path
 
@@ -229,13 +230,11 @@ class World:
     # -- persistence --------------------------------------------------------------------------
 
     def save(self, path: str | Path) -> Path:
-        """Write an uncompressed .npz (fast to load: ~0.1 s for 3000 x 3000 cells)."""
+        """Write an uncompressed .npz (fast to load: ~0.1 s for 3000 x 3000 cells); the object table
+        goes in as JSON text, so loading never unpickles anything."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        objects = np.array(
-            [(o.name, o.kind, *o.position_m, *o.colour, "|".join(o.words)) for o in self.objects],
-            dtype=object,
-        )
+        objects = json.dumps([asdict(o) for o in self.objects])
         np.savez(
             path,
             name=self.name,
@@ -246,22 +245,22 @@ class World:
             ground_m=self.ground_m,
             top_m=self.top_m,
             object_id=self.object_id,
-            objects=objects,
+            objects_json=np.array(objects),
         )
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> World:
-        with np.load(Path(path), allow_pickle=True) as data:
+        with np.load(Path(path), allow_pickle=False) as data:
             objects = [
                 WorldObject(
-                    name=str(row[0]),
-                    kind=str(row[1]),
-                    position_m=(float(row[2]), float(row[3]), float(row[4])),
-                    colour=(int(row[5]), int(row[6]), int(row[7])),
-                    words=tuple(w for w in str(row[8]).split("|") if w),
+                    name=o["name"],
+                    kind=o["kind"],
+                    position_m=tuple(o["position_m"]),
+                    colour=tuple(o["colour"]),
+                    words=tuple(o["words"]),
                 )
-                for row in data["objects"]
+                for o in json.loads(str(data["objects_json"]))
             ]
             return cls(
                 name=str(data["name"]),

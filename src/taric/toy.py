@@ -1,4 +1,4 @@
-"""A scripted planar demo of the navigator, until the simulator (``taric.sim``) exists.
+"""A scripted planar toy world for the navigator: fast, deterministic, no rendering.
 
 The world is a flat plane with a goal (a 3 m tall "red library entrance" 150 m away), a pond
 the robot cannot enter that lies across the straight line to the goal, a wall that hides the

@@ -10,7 +10,7 @@ import argparse
 import numpy as np
 
 from taric.config import TaricConfig
-from taric.demo import run_demo
+from taric.toy import run_demo
 
 VARIANTS = ("full", "paper_bootstrap", "paper_literal", "no_cue_extraction", "2d_memory", "no_grounding")
 

@@ -4,7 +4,7 @@ import pytest
 from conftest import make_obs
 from taric.cli import main
 from taric.config import TaricConfig
-from taric.demo import DemoWorld, GeometricPerception, run_demo
+from taric.toy import DemoWorld, GeometricPerception, run_demo
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -44,7 +44,9 @@ def test_geometric_perception_sees_the_goal_only_in_the_open() -> None:
     np.testing.assert_allclose(scores[[0, 1, 8, 9]], 0.9)
 
 
-def test_cli_demo_exit_status(capsys) -> None:
-    assert main(["demo", "--quiet", "--seed", "1"]) == 0
-    assert "SUCCESS" in capsys.readouterr().out
-    assert main(["demo", "--quiet", "--ablation", "no_grounding"]) == 1
+def test_cli_demo_runs_a_simulated_episode(capsys, tmp_path) -> None:
+    out = tmp_path / "demo"
+    assert main(["demo", "--quiet", "--time-budget-s", "20", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "wild episode 0" in printed and "figure:" in printed
+    assert (out / "demo.png").stat().st_size > 10_000

@@ -1,0 +1,51 @@
+import numpy as np
+import pytest
+
+from taric.sim.world import PLATFORMS, TERRAIN, Terrain, World, WorldObject
+from test_robot import flat_world
+
+
+def test_save_load_round_trip_without_pickle(tmp_path) -> None:
+    world = flat_world(n=20)
+    world.terrain[3, 4] = Terrain.WATER
+    world.objects.append(WorldObject("red door", "poi", (1.0, 2.0, 1.5), (200, 10, 10), ("red", "door")))
+    loaded = World.load(world.save(tmp_path / "w.npz"))
+    assert loaded.objects == world.objects
+    for name in ("terrain", "ground_m", "top_m", "object_id"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(world, name))
+    assert (loaded.name, loaded.seed, loaded.cell_m, loaded.origin_m) == ("flat", 0, 0.5, (0.0, 0.0))
+
+
+def test_cells_and_lookups() -> None:
+    world = flat_world(n=20)
+    world.terrain[2, 5] = Terrain.GRASS  # x 2.5-3.0, y 1.0-1.5
+    assert world.terrain_at(np.array([2.7, 1.2])) == Terrain.GRASS
+    assert world.terrain_at(np.array([-1.0, 1.0])) == Terrain.WATER  # outside: never enterable
+    np.testing.assert_allclose(world.cell_center(np.array(2), np.array(5)), [2.75, 1.25])
+    assert world.size_m == (10.0, 10.0)
+    with pytest.raises(ValueError, match="no object named"):
+        world.object_named("library")
+
+
+def test_platforms_and_anchors() -> None:
+    assert TERRAIN[Terrain.PAVED].traversability >= 0.7 and TERRAIN[Terrain.DIRT].traversability >= 0.7
+    assert 0.5 <= TERRAIN[Terrain.GRASS].traversability < 0.7
+    assert TERRAIN[Terrain.WATER].traversability == 0.0 == TERRAIN[Terrain.BUILDING].traversability
+    scout, go1 = PLATFORMS["scout_mini"].can_enter(), PLATFORMS["go1"].can_enter()
+    assert not scout[Terrain.ROUGH] and go1[Terrain.ROUGH]
+    assert not scout[Terrain.WATER] and not go1[Terrain.WATER]
+    assert (scout <= go1).all()
+
+
+def test_world_validates_shapes() -> None:
+    with pytest.raises(ValueError, match="ground_m"):
+        World(
+            name="x",
+            seed=0,
+            cell_m=0.5,
+            origin_m=(0, 0),
+            terrain=np.zeros((4, 4), np.uint8),
+            ground_m=np.zeros((3, 4), np.float32),
+            top_m=np.zeros((4, 4), np.float32),
+            object_id=np.zeros((4, 4), np.int32),
+        )

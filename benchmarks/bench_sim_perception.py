@@ -7,7 +7,8 @@ exploration strips (``score_tiles``), the goal pyramid over the whole image (``s
 one ``score_tiles`` call with 126 boxes) and ``score_sectors(obs, 10)``. Frames are rendered from
 random poses on ground the wheeled robot can enter, 15-120 m from each goal of the scene and facing
 it (camera 0.8 m above the ground, 90 deg hfov); every step is timed on a fresh ``Observation`` of its frame,
-as the simulator makes one per capture. The episode budget (<= 3 s of wall time for 600-1000 m at
+as the simulator makes one per capture (so the first call, exploration, also pays for the per-frame
+work the three calls share). The episode budget (<= 3 s of wall time for 600-1000 m at
 one step every 2.8 s of simulated time) allows about 2.5 ms per step.
 """
 

@@ -20,8 +20,8 @@ from taric.config import CueConfig, TaricConfig
 from taric.cues import goal_cue, image_box, pyramid_boxes, tile_boxes
 from taric.geometry import BASE_FROM_OPTICAL, PinholeCamera
 from taric.navigator import TaricNavigator
-from taric.sim.perception import SKY, SimPerception, SimPerceptionConfig, split_goal_route
-from taric.sim.world import Terrain, World, WorldObject
+from taric.sim.perception import SKY, SimPerception, SimPerceptionConfig, _class_quantile, split_goal_route
+from taric.sim.world import TERRAIN, Terrain, World, WorldObject
 from taric.traversability import sector_columns_px
 from taric.types import Observation
 
@@ -128,6 +128,8 @@ def perception(seed: int = 0, **config: float) -> SimPerception:
 
 EXACT = {"size_log_std": 0.0, "background_std": 0.0, "miss_scale_px": 0.0}
 """A noise-free config: scores are the model's expected responses plus the background mean."""
+BAND_M = (SimPerceptionConfig().near_min_m, SimPerceptionConfig().near_max_m)
+"""The default near-field depth band of the sectors, m."""
 
 
 def goal_pyramid(sim: SimPerception, frame: Frame) -> tuple[np.ndarray, ...]:
@@ -394,8 +396,8 @@ def test_no_near_field_is_unknown_and_not_traversable() -> None:
     sky = ground_frame(Terrain.PAVED)
     sky = Frame(sky.rgb, np.full_like(sky.depth_m, np.inf), np.full_like(sky.terrain, SKY), sky.object_id)
     np.testing.assert_array_equal(sectors(sky, seeds=range(3)), 0.0)
-    drop = ground_frame(Terrain.PAVED)  # the ground starts 10 m ahead: a cliff edge
-    depth = np.where(drop.depth_m < 10.0, np.inf, drop.depth_m).astype(np.float32)
+    drop = ground_frame(Terrain.PAVED)  # the ground starts beyond the near-field band: a cliff edge
+    depth = np.where(drop.depth_m < BAND_M[1] + 3.0, np.inf, drop.depth_m).astype(np.float32)
     drop = Frame(
         drop.rgb, depth, np.where(np.isinf(depth), SKY, drop.terrain).astype(np.uint8), drop.object_id
     )
@@ -454,8 +456,8 @@ def test_bad_input_raises_clear_errors() -> None:
 def test_drives_the_navigator_without_failures() -> None:
     navigator = TaricNavigator(TaricConfig(), perception(), CAM, np.random.default_rng(0))
     navigator.reset(GENERATED)
-    # paved near field, a lawn beyond, and the route's water tower behind the goal
-    ground = ground_frame(lambda x, z: np.where(z < 8.0, Terrain.PAVED, Terrain.GRASS))
+    # paved near field (the whole band), a lawn beyond, and the route's water tower behind the goal
+    ground = ground_frame(lambda x, z: np.where(z < BAND_M[1] + 3.0, Terrain.PAVED, Terrain.GRASS))
     tower = paint(ground, slice(30, 60), slice(85, 95), obj=TOWER, depth_m=400.0, terrain=Terrain.BUILDING)
     guidance = navigator.step(observe(with_goal(20, tower)))
     assert guidance.perception_ok and guidance.visible and guidance.mode == "goal"
@@ -493,3 +495,176 @@ def test_scores_are_always_finite_unit_values_of_the_right_length(
     ):
         assert scores.shape == (n,)
         assert np.all(np.isfinite(scores)) and np.all((scores >= 0.0) & (scores <= 1.0))
+
+
+# -- the fast implementation against the model written out pixel by pixel -------------------------
+
+TRAVERSABILITY = np.zeros(256)
+TRAVERSABILITY[list(map(int, TERRAIN))] = [info.traversability for info in TERRAIN.values()]
+GROUND = (Terrain.PAVED, Terrain.DIRT, Terrain.GRASS, Terrain.ROUGH, Terrain.CURB, Terrain.BRIDGE)
+
+
+def reference_arrays(sim: SimPerception, obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    frame = obs.extras["frame"]
+    depth = np.asarray(frame.depth_m, dtype=np.float64)
+    depth = np.where(np.isnan(depth), np.inf, np.maximum(depth, 0.0))
+    ids = np.asarray(frame.object_id).astype(np.int64)
+    ids = np.where((ids >= 0) & (ids < len(sim.world.objects)), ids, -1)
+    return depth, np.asarray(frame.terrain).astype(np.uint8), ids
+
+
+def reference_tiles(
+    sim: SimPerception, rng: np.random.Generator, obs: Observation, boxes: np.ndarray, phrase: str
+) -> np.ndarray:
+    """``score_tiles`` straight from the module docstring: every box and object counted by slicing,
+    the draws in the documented order (miss u_ij, size eps_ij, exploration eps_i, background b_i)."""
+    cfg, model = sim.config, sim._model(phrase)
+    depth, terrain, ids = reference_arrays(sim, obs)
+    w, h = obs.camera.width, obs.camera.height
+    bounds = np.clip(np.ceil(boxes - 0.5), 0, [w, h, w, h]).astype(int)
+    tiles = [(slice(v0, v1), slice(u0, u1)) for u0, v0, u1, v1 in bounds]
+    evidence = np.zeros(len(tiles))
+    relevant = [j for j in range(len(sim.world.objects)) if np.any(ids == j) and model.gain[j] > 0.0]
+    if model.use_goal and relevant and tiles:
+        n = np.array([[np.sum(ids[tile] == j) for tile in tiles] for j in relevant], dtype=np.float64)
+        seen = rng.random(n.shape) >= np.exp(-n / max(cfg.miss_scale_px, 1e-12))
+        size = n * np.exp(rng.normal(0.0, cfg.size_log_std, n.shape))
+        e = (
+            seen
+            * model.gain[relevant][:, None]
+            * cfg.goal_max_score
+            * (1.0 - np.exp(-size / cfg.goal_saturation_px))
+        )
+        evidence = 1.0 - np.prod(1.0 - e, axis=0)
+    if model.use_exploration:
+        named = model.terrain[terrain] | model.landmark[ids + 1]
+        weighted = np.where(named, np.minimum(1.0, depth / cfg.far_depth_m) ** cfg.far_weight_power, 0.0)
+        f = np.array([weighted[tile].mean() if weighted[tile].size else 0.0 for tile in tiles])
+        f = f * np.exp(rng.normal(0.0, cfg.size_log_std, len(tiles)))
+        e = cfg.exploration_max_score * (1.0 - np.exp(-f / cfg.exploration_saturation))
+        evidence = 1.0 - (1.0 - evidence) * (1.0 - e)
+    background = rng.normal(cfg.background_mean, cfg.background_std, len(tiles))
+    return np.clip(np.nan_to_num(evidence + background), 0.0, 1.0)
+
+
+def reference_sectors(sim: SimPerception, rng: np.random.Generator, obs: Observation, n: int) -> np.ndarray:
+    """``score_sectors`` straight from the module docstring, with ``np.quantile`` on the pixels."""
+    cfg = sim.config
+    depth, terrain, _ = reference_arrays(sim, obs)
+    top = math.ceil(obs.camera.height * (1.0 - cfg.near_field_fraction) - 0.5)
+    columns = np.clip(np.ceil(sector_columns_px(obs.camera, n) - 0.5), 0, obs.camera.width).astype(int)
+    base, sigma, known = np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool)
+    for i, (u0, u1) in enumerate(columns):
+        d, c = depth[top:, u0:u1], terrain[top:, u0:u1]
+        near = (c != SKY) & (d >= cfg.near_min_m) & (d <= cfg.near_max_m)
+        if near.sum() < max(1.0, cfg.min_near_share * near.size):
+            continue
+        known[i] = True
+        d, c = d[near], c[near]
+        t = TRAVERSABILITY[c]
+        base[i] = (1.0 - cfg.quantile_weight) * t.mean() + cfg.quantile_weight * np.quantile(
+            t, cfg.low_quantile
+        )
+        ground = np.isin(c, GROUND)
+        impurity = 0.0
+        if ground.any():
+            shares = np.array([np.sum(c[ground] == k) for k in GROUND]) / ground.sum()
+            impurity = ground.mean() * (1.0 - np.sum(shares**2))
+        curb = c == Terrain.CURB
+        glance = 0.0
+        if curb.any():
+            span = np.ptp(d[curb]) / (cfg.near_max_m - cfg.near_min_m)
+            glance = min(1.0, curb.mean() / cfg.curb_share_ref) * min(1.0, span)
+        sigma[i] = cfg.sector_std + cfg.mixed_std * impurity + cfg.curb_std * glance
+    z = rng.standard_normal(n)
+    return np.where(known, np.clip(base + sigma * z, 0.0, 1.0), 0.0)
+
+
+def assert_matches_reference(
+    sim: SimPerception, seed: int, frames: list[Frame], camera: PinholeCamera
+) -> None:
+    """One ``sim`` (seeded with ``seed``) scores the frames in turn, as the reference does."""
+    rng = np.random.default_rng(seed)
+    boxes = np.concatenate([tile_boxes(image_box(camera), 1, 4), *pyramid_boxes(image_box(camera))])
+    phrases = (sim.phrases.exploration, sim.phrases.goal, "walk to the red pond by the old tower")
+    for frame in frames:
+        obs = observe(frame, camera)
+        for phrase in phrases:
+            np.testing.assert_allclose(
+                sim.score_tiles(obs, boxes, phrase), reference_tiles(sim, rng, obs, boxes, phrase), atol=1e-12
+            )
+        for n in (10, 3):
+            np.testing.assert_allclose(
+                sim.score_sectors(obs, n), reference_sectors(sim, rng, obs, n), atol=1e-12
+            )
+
+
+SCENE = paint(
+    with_goal(
+        12, ground_frame(lambda x, z: np.where(np.abs(x - 0.15 * z) < 0.6, Terrain.CURB, Terrain.GRASS))
+    ),
+    slice(40, 70),
+    slice(20, 30),
+    obj=KIOSK,
+    depth_m=7.0,
+    terrain=Terrain.BUILDING,
+)
+
+
+@pytest.mark.parametrize("config", [{}, {"near_min_m": 1.0, "near_max_m": 6.0}, {"low_quantile": 0.5}, EXACT])
+def test_scores_match_the_model_computed_pixel_by_pixel(config: dict[str, float]) -> None:
+    frames = [
+        SCENE,
+        ground_frame(lambda x, z: np.where(np.floor(x / 0.25) % 2 == 0, Terrain.PAVED, Terrain.WATER)),
+        SCENE,  # again, after another frame: nothing of the previous one is kept
+        paint(SCENE, slice(70, 120), slice(0, 80), obj=TOWER, depth_m=5.0, terrain=Terrain.BUILDING),
+    ]
+    assert_matches_reference(perception(seed=11, **config), 11, frames, CAM)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    depth=hnp.arrays(
+        np.float32,
+        (12, 16),
+        elements=st.sampled_from([0.0, 1.5, 2.5, 4.0, 11.0, 20.0, 500.0, np.inf, np.nan]),
+    ),
+    terrain=hnp.arrays(np.uint8, (12, 16), elements=st.sampled_from([*map(int, Terrain), SKY, 77])),
+    object_id=hnp.arrays(np.int32, (12, 16), elements=st.integers(-3, len(WORLD.objects) + 2)),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_random_frames_match_the_model_computed_pixel_by_pixel(depth, terrain, object_id, seed) -> None:
+    frame = Frame(np.zeros((12, 16, 3), np.uint8), depth, terrain, object_id)
+    assert_matches_reference(perception(seed=seed), seed, [frame], SMALL)
+
+
+def test_near_field_band_lies_ahead_of_where_the_robot_acts() -> None:
+    """The default band is 2-12 m: what the robot passes before a result arrives does not count."""
+    assert BAND_M == (2.0, 12.0)
+
+    def water_between(near_m: float, far_m: float) -> Frame:
+        return ground_frame(lambda x, z: np.where((z >= near_m) & (z < far_m), Terrain.WATER, Terrain.PAVED))
+
+    assert sectors(water_between(0.0, 1.9)).min() >= 0.7  # passed by the time the scores apply
+    assert sectors(water_between(7.0, 12.0)).max() < 0.6  # still ahead: scores below grass
+    # the old 1-6 m band saw it the other way round
+    old = [perception(seed=s, near_min_m=1.0, near_max_m=6.0) for s in range(30)]
+    assert max(sim.score_sectors(observe(water_between(7.0, 12.0)), 10).min() for sim in old) >= 0.7
+
+
+def test_no_boxes_no_scores() -> None:
+    sim = perception()
+    for phrase in (sim.phrases.goal, sim.phrases.exploration):
+        assert sim.score_tiles(observe(with_goal(20)), np.zeros((0, 4)), phrase).shape == (0,)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    classes=hnp.arrays(np.uint8, st.integers(1, 300), elements=st.sampled_from([*map(int, Terrain), 77])),
+    q=st.sampled_from([0.0, 0.1, 0.25, 0.5, 0.9, 1.0]),
+)
+def test_quantile_from_class_counts_is_numpys_exactly(classes: np.ndarray, q: float) -> None:
+    """The sectors' low quantile comes from class counts, not pixels: it must be np.quantile itself."""
+    counts = np.bincount(classes, minlength=256)[None]
+    fast = _class_quantile(counts, counts.sum(axis=1), q)
+    assert fast[0] == np.quantile(TRAVERSABILITY[classes], q)

@@ -64,6 +64,17 @@ the near field pulls the score towards its traversability), sigma_0 = ``sector_s
 impurity among ground classes (grass next to pavement; solid obstacles and water are unambiguous).
 g_i = min(1, curb share / ``curb_share_ref``) * min(1, depth span of the curb pixels / near band)
 is high for a curb seen at a glancing angle (running away from the camera).
+
+**Implementation** (exact, nothing above is approximated; the draws are those of a per-pixel
+implementation, in the same order). The three calls of a navigator step share one frame, so
+per-frame work is done once and cached by the frame's identity (the frame object and its three
+arrays: a frame must not be changed in place between calls; the renderer returns fresh arrays per
+frame). The edges of a set of boxes cut the image into a grid of cells; numba kernels (compiled once,
+cached on disk) count each present object's pixels and sum m_p w(d_p) per cell, and a summed-area
+table of the cells gives every box's sum (integer, so exact, for the pixel counts n_ij). The sector
+kernel counts the near-field pixels of each class per sector: the mean, H_i and quantile_q(t) follow
+from these class counts, the quantile as ``np.quantile``'s linear interpolation between the same two
+order statistics, read off the cumulative counts in order of traversability.
 """
 
 from __future__ import annotations
@@ -312,7 +323,11 @@ class _PhraseModel:
 
 
 class SimPerception(Perception):
-    """``Perception`` from the simulator's frame (``obs.extras["frame"]``) with seeded noise."""
+    """``Perception`` from the simulator's frame (``obs.extras["frame"]``) with seeded noise.
+
+    Keeps the data of the last frame it scored (see Implementation in the module docstring): change a
+    frame's arrays in place between calls and the scores are of the old content.
+    """
 
     def __init__(
         self, world: World, rng: np.random.Generator, config: SimPerceptionConfig | None = None
@@ -446,7 +461,13 @@ class SimPerception(Perception):
         if relevant.size == 0 or n_boxes == 0:
             return np.zeros(n_boxes)
         cell_counts = _object_cell_counts(
-            frame.pixel_order, frame.pixel_start, relevant, frame.width, cells.row_cell, cells.col_cell, *cells.shape
+            frame.pixel_order,
+            frame.pixel_start,
+            relevant,
+            frame.width,
+            cells.row_cell,
+            cells.col_cell,
+            cells.shape,
         )
         counts = cells.box_sums(cell_counts).astype(np.float64)  # (k, N): n_ij, exact integer sums
         seen = self.rng.random(counts.shape) >= np.exp(-counts / max(cfg.miss_scale_px, 1e-12))
@@ -470,9 +491,9 @@ class SimPerception(Perception):
             cfg.far_weight_power,
             cells.row_cell,
             cells.col_cell,
-            *cells.shape,
+            cells.shape,
         )
-        sums = np.maximum(cells.box_sums(cell_sums[None])[0], 0.0)  # sums of weights >= 0: no round-off below
+        sums = np.maximum(cells.box_sums(cell_sums[None])[0], 0.0)  # table differences may round below 0
         area = (bounds[:, 2] - bounds[:, 0]) * (bounds[:, 3] - bounds[:, 1])
         share = np.divide(sums, area, out=np.zeros(len(bounds)), where=area > 0)
         share = share * np.exp(self.rng.normal(0.0, cfg.size_log_std, len(bounds)))
@@ -493,7 +514,8 @@ class SimPerception(Perception):
         )
         region = (obs.camera.height - top) * np.maximum(0, columns[:, 1] - columns[:, 0])
         known = counts.sum(axis=1) >= np.maximum(1.0, cfg.min_near_share * region)
-        base, std = self._sector_statistics(counts, curb_max_m - curb_min_m)
+        curb_span_m = np.where(counts[:, _CURB] > 0, curb_max_m - curb_min_m, 0.0)
+        base, std = self._sector_statistics(counts, curb_span_m)
         noise = self.rng.standard_normal(n_sectors)
         return np.where(known, np.clip(base + std * noise, 0.0, 1.0), 0.0)
 
@@ -512,10 +534,9 @@ class SimPerception(Perception):
         n_ground = ground_counts.sum(axis=1)
         shares = ground_counts / np.maximum(n_ground, 1)[:, None]
         impurity = np.where(n_ground > 0, n_ground / n * (1.0 - np.sum(shares**2, axis=1)), 0.0)
-        n_curb = counts[:, Terrain.CURB]
+        n_curb = counts[:, _CURB]
         span = curb_span_m / (cfg.near_max_m - cfg.near_min_m)
-        glance = np.fmin(1.0, n_curb / n / cfg.curb_share_ref) * np.fmin(1.0, span)  # fmin: as min(1, nan)
-        glance = np.where(n_curb > 0, glance, 0.0)
+        glance = np.fmin(1.0, n_curb / n / cfg.curb_share_ref) * np.fmin(1.0, span)  # fmin(1, nan) = 1
         sigma = cfg.sector_std + cfg.mixed_std * impurity + cfg.curb_std * glance
         return blend, sigma
 
@@ -539,8 +560,9 @@ def _class_quantile(counts: NDArray[np.int64], n: NDArray[np.int64], q: float) -
     top = position >= n - 1
     lower = np.where(top, n - 1, np.floor(position)).astype(np.int64)
     upper = np.minimum(lower + 1, n - 1)
-    a = _SORTED_TRAVERSABILITY[np.sum(cumulative <= lower[:, None], axis=1)]  # order statistic t_(lower)
-    b = _SORTED_TRAVERSABILITY[np.sum(cumulative <= upper[:, None], axis=1)]
+    last = len(_SORTED_TRAVERSABILITY) - 1  # reached only by a row without pixels
+    a = _SORTED_TRAVERSABILITY[np.minimum(np.sum(cumulative <= lower[:, None], axis=1), last)]  # t_(lower)
+    b = _SORTED_TRAVERSABILITY[np.minimum(np.sum(cumulative <= upper[:, None], axis=1), last)]
     gamma = np.where(top, 0.0, position - lower)
     return np.where(gamma >= 0.5, b - (b - a) * (1.0 - gamma), a + (b - a) * gamma)  # numpy's _lerp
 
@@ -683,28 +705,35 @@ def _cell_index(edges: NDArray[np.int64], size: int) -> NDArray[np.int64]:
 def _group_object_pixels(object_id, n_objects):
     """(start (n_objects + 1,), order): flat indices of object j's pixels at order[start[j]:start[j + 1]];
     ids outside [0, n_objects) are no object."""
-    flat = object_id.ravel()
+    height, width = object_id.shape
     start = np.zeros(n_objects + 1, dtype=np.int64)
-    for p in range(flat.size):
-        o = flat[p]
-        if 0 <= o < n_objects:
-            start[o + 1] += 1
+    first = np.full(height, width)  # the object pixels of row v lie in columns first[v]..last[v]
+    last = np.full(height, -1)
+    for v in range(height):
+        if object_id[v].max() < 0:  # a vectorised test skips the rows without objects (most of them)
+            continue
+        for u in range(width):
+            o = object_id[v, u]
+            if 0 <= o < n_objects:
+                start[o + 1] += 1
+                first[v] = min(first[v], u)
+                last[v] = u
     start = np.cumsum(start)
     order = np.empty(start[-1], dtype=np.int64)
-    if order.size > 0:
-        fill = start[:-1].copy()
-        for p in range(flat.size):
-            o = flat[p]
+    fill = start[:-1].copy()
+    for v in range(height):
+        for u in range(first[v], last[v] + 1):
+            o = object_id[v, u]
             if 0 <= o < n_objects:
-                order[fill[o]] = p
+                order[fill[o]] = v * width + u
                 fill[o] += 1
     return start, order
 
 
 @numba.njit(cache=True)
-def _object_cell_counts(order, start, objects, width, row_cell, col_cell, n_rows, n_cols):
-    """(k, rows, columns) pixel counts of each of the k ``objects`` in each cell."""
-    counts = np.zeros((objects.size, n_rows, n_cols), dtype=np.int64)
+def _object_cell_counts(order, start, objects, width, row_cell, col_cell, shape):
+    """(k, rows, columns) pixel counts of each of the k ``objects`` in each cell (``shape`` of the cells)."""
+    counts = np.zeros((objects.size, shape[0], shape[1]), dtype=np.int64)
     for k in range(objects.size):
         j = objects[k]
         for i in range(start[j], start[j + 1]):
@@ -717,11 +746,13 @@ def _object_cell_counts(order, start, objects, width, row_cell, col_cell, n_rows
 
 @numba.njit(cache=True)
 def _named_weight_cells(
-    depth, terrain, object_id, named_terrain, named_object, far_depth_m, power, row_cell, col_cell, n_rows, n_cols
+    depth, terrain, object_id, named_terrain, named_object, far_depth_m, power, row_cell, col_cell, shape
 ):
     """(rows, columns) sums per cell of m_p w(d_p), w(d) = min(1, d / far_depth_m) ** power;
-    ``named_object`` is indexed by object id + 1 (0: no object)."""
-    sums = np.zeros((n_rows, n_cols))
+    ``named_object`` is indexed by object id + 1 (0: no object). A whole power up to 16 is taken by
+    repeated multiplication (equal to pow up to a few ulp, and ~10x faster)."""
+    sums = np.zeros(shape)
+    whole = int(power) if power == np.floor(power) and 0.0 <= power <= 16.0 else -1
     n_objects = named_object.size - 1
     height, width = depth.shape
     for v in range(height):
@@ -737,7 +768,13 @@ def _named_weight_cells(
                 continue
             d = np.float64(depth[v, u])
             x = 1.0 if d != d else min(1.0, max(d, 0.0) / far_depth_m)
-            sums[r, c] += x**power
+            if whole < 0:
+                sums[r, c] += x**power
+            else:
+                weight = 1.0
+                for _ in range(whole):
+                    weight *= x
+                sums[r, c] += weight
     return sums
 
 

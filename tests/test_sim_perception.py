@@ -453,6 +453,19 @@ def test_bad_input_raises_clear_errors() -> None:
         SimPerception(WORLD, 0)  # type: ignore[arg-type]
 
 
+def test_a_thin_curb_line_across_a_sector_caps_it() -> None:
+    config = SimPerceptionConfig(sector_std=0.0, mixed_std=0.0, curb_std=0.0)
+    sim = SimPerception(WORLD, np.random.default_rng(0), config)
+    open_ground = sim.score_sectors(observe(ground_frame()), 10)
+    assert (open_ground > 0.9).all()
+
+    def curb_line(x_m, z_m):  # a 0.3 m curb line across the view, 5 m ahead: a few % of the near field
+        return np.where(np.abs(z_m - 5.0) < 0.15, Terrain.CURB, Terrain.PAVED)
+
+    scores = sim.score_sectors(observe(ground_frame(curb_line)), 10)
+    np.testing.assert_allclose(scores, 0.3 + config.barrier_margin)
+
+
 def test_drives_the_navigator_without_failures() -> None:
     navigator = TaricNavigator(TaricConfig(), perception(), CAM, np.random.default_rng(0))
     navigator.reset(GENERATED)
@@ -565,6 +578,9 @@ def reference_sectors(sim: SimPerception, rng: np.random.Generator, obs: Observa
         base[i] = (1.0 - cfg.quantile_weight) * t.mean() + cfg.quantile_weight * np.quantile(
             t, cfg.low_quantile
         )
+        for k in np.unique(c):  # barriers cap the score
+            if TRAVERSABILITY[k] < cfg.barrier_traversability and np.mean(c == k) >= cfg.barrier_share:
+                base[i] = min(base[i], TRAVERSABILITY[k] + cfg.barrier_margin)
         ground = np.isin(c, GROUND)
         impurity = 0.0
         if ground.any():

@@ -87,8 +87,12 @@ class EpisodeConfig:
     guidance_period_s: float = 1.0
     control_period_s: float = 0.1
     time_budget_s: float | None = None
-    """None: 3 x shortest path at 60 % of the platform's top speed, plus 120 s."""
+    """None: 3 x the shortest path at the cruise speed, plus 120 s."""
     stop_radius_m: float = 3.0
+    cruise_speed_mps: float = 0.8
+    """Forward speed commanded on a clear heading (before the terrain factor), capped by the
+    platform's top speed. Project decision: with results 2.8-5.6 s old when acted on, the robot
+    covers 2-5 m on a stale view; the paper does not state its speed."""
     camera_height_m: float = 0.8
     camera_width: int = 640
     camera_height: int = 480
@@ -113,7 +117,8 @@ class EpisodeConfig:
     def budget_s(self, episode: Episode) -> float:
         if self.time_budget_s is not None:
             return self.time_budget_s
-        return 3.0 * episode.shortest_path_m / (0.6 * PLATFORMS[episode.platform].max_speed_mps) + 120.0
+        speed = min(self.cruise_speed_mps, PLATFORMS[episode.platform].max_speed_mps)
+        return 3.0 * episode.shortest_path_m / speed + 120.0
 
 
 class GuidanceSource(Protocol):
@@ -234,7 +239,7 @@ def run_episode(
             ):
                 termination = "success"
                 break
-        outcome = robot.step(_command(guidance, robot.platform.max_speed_mps), dt)
+        outcome = robot.step(_command(guidance, config.cruise_speed_mps), dt)
         tick += 1
         t_s = tick * dt
         if outcome.takeover:

@@ -1,9 +1,10 @@
 """Episode sampling by the paper's protocol (Sec. IV-A), deterministic in (scene, seed, index).
 
 A start is sampled on the platform's traversable ground (a cell it can enter, clear of obstacles by
-its radius, whose ground-truth traversability also meets the platform's tau_trav: firm paths for the
-wheeled Scout Mini, also grass for the legged Go1, so that no episode starts where the method's own
-threshold sees no way out), the goal is one of the scene's 3 points of
+its radius, whose ground-truth traversability also meets the platform's tau_trav within
+``START_CLEARANCE_M``: firm paths for the wheeled Scout Mini, also grass for the legged Go1, so that
+no episode starts where the method's own threshold sees no way out or in the camera's blind
+zone), the goal is one of the scene's 3 points of
 interest, the straight-line distance is 600-1000 m, the goal must be reachable for the platform, and
 the instruction is generated from the shortest route (the landmarks it really passes). Half of the
 starts face the goal's direction (+-30 deg), half a uniformly random yaw, which gives the recorded mix
@@ -18,6 +19,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy import ndimage
 
 from taric.config import PLATFORM_TAU_TRAV
 from taric.sim.episode import Episode, EpisodeConfig, camera_from_base_pose
@@ -105,10 +107,16 @@ def sample_episode(
     )
 
 
+START_CLEARANCE_M = 2.5
+"""A start keeps this distance from ground its platform's threshold calls untraversable: a forward
+camera 0.8 m up does not see the first metre of ground, so a start beside a curb would be blind."""
+
+
 def start_mask(world: World, platform: str) -> np.ndarray:
     """Cells an episode may start on (see the module docstring)."""
     firm = TRAVERSABILITY[world.terrain] >= PLATFORM_TAU_TRAV[platform] - 1e-6
-    return traversable_mask(world, platform) & firm
+    clearance_m = ndimage.distance_transform_edt(firm) * world.cell_m
+    return traversable_mask(world, platform) & (clearance_m >= START_CLEARANCE_M)
 
 
 def sample_episodes(world: World, platform: str, n: int, seed: int = 0, **kwargs) -> list[Episode]:

@@ -63,7 +63,10 @@ the near field pulls the score towards its traversability), sigma_0 = ``sector_s
 ``mixed_std``, sigma_curb = ``curb_std``. H_i = (ground share) * (1 - sum_c p_c^2) is the class
 impurity among ground classes (grass next to pavement; solid obstacles and water are unambiguous).
 g_i = min(1, curb share / ``curb_share_ref``) * min(1, depth span of the curb pixels / near band)
-is high for a curb seen at a glancing angle (running away from the camera).
+is high for a curb seen at a glancing angle (running away from the camera). A barrier, a class
+less traversable than ``barrier_traversability`` on at least ``barrier_share`` of the near field
+(a curb line, a trunk, the shore), caps the blend at its traversability + ``barrier_margin`` before
+the noise: driving through the sector means crossing it, however thin it looks.
 
 **Implementation** (exact, nothing above is approximated; the draws are those of a per-pixel
 implementation, in the same order). The three calls of a navigator step share one frame, so
@@ -189,14 +192,22 @@ class SimPerceptionConfig:
     landmark_min_overlap: float = 0.5
     """Share of an object's words the exploration phrase must contain to name it."""
     # -- sectors --
-    near_min_m: float = 2.0
-    """Near edge of the near-field depth band, m. Not ~1 m: the navigator applies a result 2.8 s after
-    its capture and the next one arrives 2.8 s later, so at ~1 m/s the robot is 3-6 m past the capture
-    pose before it can act on it; a band that starts further out keeps the grounding predictive (paper
-    failure mode 4: the reactive horizon is bounded by the VLM refresh)."""
+    barrier_share: float = 0.02
+    """A class below ``barrier_traversability`` on at least this share of a sector's near field is a
+    barrier the sector cannot be driven through without crossing (a curb line, a trunk, a shore)."""
+    barrier_traversability: float = 0.5
+    """Classes less traversable than this can be barriers."""
+    barrier_margin: float = 0.2
+    """A barrier caps the sector's score at its traversability plus this (a curb, 0.3, caps at 0.5:
+    out for the wheeled robot's 0.7, borderline for the legged robot's 0.5)."""
+    near_min_m: float = 0.5
+    """Near edge of the near-field depth band, m: from the closest ground a forward camera sees (about
+    1 m for a camera 0.8 m up with a 90 deg field of view), so that a curb or a trunk right beside the
+    robot still blocks its sector."""
     near_max_m: float = 12.0
-    """Far edge of the near-field depth band, m: the band reaches ~6 m beyond where the robot can
-    still act on the scores (was 6 m, which the robot had mostly passed by then)."""
+    """Far edge, m. Far enough to stay predictive: the navigator applies a result 2.8 s after its
+    capture and the next one arrives 2.8 s later, so the robot is 2-5 m past the capture pose before
+    it acts on it (paper failure mode 4: the reactive horizon is bounded by the VLM refresh)."""
     near_field_fraction: float = 0.5
     """Sectors look at this lower fraction of the image (as ``VLMConfig.near_field_fraction``)."""
     min_near_share: float = 0.05
@@ -538,7 +549,9 @@ class SimPerception(Perception):
         span = curb_span_m / (cfg.near_max_m - cfg.near_min_m)
         glance = np.fmin(1.0, n_curb / n / cfg.curb_share_ref) * np.fmin(1.0, span)  # fmin(1, nan) = 1
         sigma = cfg.sector_std + cfg.mixed_std * impurity + cfg.curb_std * glance
-        return blend, sigma
+        present = counts / n[:, None] >= cfg.barrier_share
+        barrier = np.where(present & (cfg.barrier_traversability > _TRAVERSABILITY), _TRAVERSABILITY, np.inf)
+        return np.minimum(blend, barrier.min(axis=1) + cfg.barrier_margin), sigma
 
     # -- frame plumbing --------------------------------------------------------------------------
 

@@ -65,7 +65,7 @@ __all__ = [
 ]
 
 SCENES = ("wild", "suburban")
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 """Bump on any change of a generator's output: it is part of the cache file name."""
 DEFAULT_CACHE_DIR = Path("~/.cache/taric/scenes")
 MIN_SIZE_M = 600.0
@@ -104,7 +104,28 @@ def make_scene(name: str, seed: int = 0, *, size_m: float = 1600.0, cell_m: floa
     )
     canvas = _Canvas(size_m, cell_m)
     (_build_wild if name == "wild" else _build_suburban)(canvas, rng)
-    return canvas.to_world(name, int(seed))
+    return _fence(canvas.to_world(name, int(seed)))
+
+
+BORDER_M = 2.0
+"""Width of the boundary: a tree line around Wild, a 3 m wall around Suburban."""
+
+
+def _fence(world: World) -> World:
+    """Close the world with a visible, solid boundary so that no robot can drive off the map unseen."""
+    border = max(1, round(BORDER_M / world.cell_m))
+    ring = np.zeros(world.shape, dtype=bool)
+    ring[:border, :] = ring[-border:, :] = ring[:, :border] = ring[:, -border:] = True
+    kind = Terrain.TREE if world.name == "wild" else Terrain.BUILDING
+    height_m = 8.0 if kind == Terrain.TREE else 3.0
+    world.terrain[ring] = kind
+    world.top_m[ring] = world.ground_m[ring] + height_m
+    world.object_id[ring] = -1
+    if kind == Terrain.BUILDING:  # every building cell belongs to an object
+        centre = (world.origin_m[0] + world.size_m[0] / 2, world.origin_m[1] + world.size_m[1] / 2, 1.5)
+        world.objects.append(WorldObject("boundary wall", "boundary", centre, TERRAIN[kind].colour, ("wall",)))
+        world.object_id[ring] = len(world.objects) - 1
+    return world
 
 
 def scene_cache_path(

@@ -1,0 +1,65 @@
+"""Wall time of whole simulated 600-1000 m episodes with TaricNavigator and SimPerception.
+
+    python benchmarks/bench_episode.py [--scene wild] [--episodes 4]
+
+The scene is loaded (or generated and cached) first and episodes are sampled before timing; each
+timed run is ``run_episode`` alone: rendering, sim perception, the navigator, the robot and the
+ground-truth visibility of every step, until success, takeover or the time budget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+from taric.config import TaricConfig
+from taric.navigator import TaricNavigator
+from taric.sim.demo import rng_for
+from taric.sim.episode import EpisodeConfig, run_episode
+from taric.sim.episodes import sample_episodes
+from taric.sim.perception import SimPerception
+from taric.sim.render import Renderer
+from taric.sim.scenes import load_scene
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--scene", default="wild", choices=("wild", "suburban"))
+    parser.add_argument("--episodes", type=int, default=4)
+    args = parser.parse_args()
+    world = load_scene(args.scene, 0)
+    config = EpisodeConfig()
+    camera = config.camera()
+    renderer = Renderer(world, camera, max_range_m=config.max_range_m)
+    episodes = sample_episodes(world, "scout_mini", args.episodes, seed=0, config=config)
+    walls, simulated, driven = [], [], []
+    for episode in episodes:
+        navigator = TaricNavigator(
+            TaricConfig(),
+            SimPerception(world, rng_for(0, episode.index, "perception")),
+            camera,
+            rng_for(0, episode.index, "navigator"),
+        )
+        start = time.perf_counter()
+        result = run_episode(
+            world, episode, navigator, rng_for(0, episode.index, "episode"), config, renderer
+        )
+        walls.append(time.perf_counter() - start)
+        simulated.append(result.duration_s)
+        driven.append(result.path_length_m)
+        print(
+            f"episode {episode.index}: {result.termination:8s} {result.path_length_m:6.0f} m driven, "
+            f"{result.duration_s:6.0f} s simulated, {walls[-1]:5.2f} s wall"
+        )
+    print(
+        f"{args.scene}: median wall {statistics.median(walls):.2f} s per episode, "
+        f"{sum(simulated) / sum(walls):.0f}x real time, "
+        f"{sum(driven) / sum(walls):.0f} m driven per wall second"
+    )
+
+
+if __name__ == "__main__":
+    main()

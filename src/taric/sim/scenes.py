@@ -123,7 +123,9 @@ def _fence(world: World) -> World:
     world.object_id[ring] = -1
     if kind == Terrain.BUILDING:  # every building cell belongs to an object
         centre = (world.origin_m[0] + world.size_m[0] / 2, world.origin_m[1] + world.size_m[1] / 2, 1.5)
-        world.objects.append(WorldObject("boundary wall", "boundary", centre, TERRAIN[kind].colour, ("wall",)))
+        world.objects.append(
+            WorldObject("boundary wall", "boundary", centre, TERRAIN[kind].colour, ("wall",))
+        )
         world.object_id[ring] = len(world.objects) - 1
     return world
 

@@ -402,7 +402,7 @@ def test_no_near_field_is_unknown_and_not_traversable() -> None:
         drop.rgb, depth, np.where(np.isinf(depth), SKY, drop.terrain).astype(np.uint8), drop.object_id
     )
     np.testing.assert_array_equal(sectors(drop, seeds=range(3)), 0.0)
-    wall = paint(ground_frame(), slice(0, 120), slice(0, 160), depth_m=0.5, terrain=Terrain.BUILDING)
+    wall = paint(ground_frame(), slice(0, 120), slice(0, 160), depth_m=0.3, terrain=Terrain.BUILDING)
     np.testing.assert_array_equal(sectors(wall, seeds=range(3)), 0.0)
 
 
@@ -459,8 +459,8 @@ def test_a_thin_curb_line_across_a_sector_caps_it() -> None:
     open_ground = sim.score_sectors(observe(ground_frame()), 10)
     assert (open_ground > 0.9).all()
 
-    def curb_line(x_m, z_m):  # a 0.3 m curb line across the view, 5 m ahead: a few % of the near field
-        return np.where(np.abs(z_m - 5.0) < 0.15, Terrain.CURB, Terrain.PAVED)
+    def curb_line(x_m, z_m):  # a 0.8 m band of curb across the view, 5 m ahead: a few % of the near field
+        return np.where(np.abs(z_m - 5.0) < 0.4, Terrain.CURB, Terrain.PAVED)
 
     scores = sim.score_sectors(observe(ground_frame(curb_line)), 10)
     np.testing.assert_allclose(scores, 0.3 + config.barrier_margin)
@@ -655,13 +655,14 @@ def test_random_frames_match_the_model_computed_pixel_by_pixel(depth, terrain, o
 
 
 def test_near_field_band_lies_ahead_of_where_the_robot_acts() -> None:
-    """The default band is 2-12 m: what the robot passes before a result arrives does not count."""
-    assert BAND_M == (2.0, 12.0)
+    """The default band is 0.5-12 m: from the nearest ground a forward camera sees to well past where
+    the robot is when a result arrives."""
+    assert BAND_M == (0.5, 12.0)
 
     def water_between(near_m: float, far_m: float) -> Frame:
         return ground_frame(lambda x, z: np.where((z >= near_m) & (z < far_m), Terrain.WATER, Terrain.PAVED))
 
-    assert sectors(water_between(0.0, 1.9)).min() >= 0.7  # passed by the time the scores apply
+    assert sectors(water_between(0.0, 0.45)).min() >= 0.7  # nearer than the band: not counted
     assert sectors(water_between(7.0, 12.0)).max() < 0.6  # still ahead: scores below grass
     # the old 1-6 m band saw it the other way round
     old = [perception(seed=s, near_min_m=1.0, near_max_m=6.0) for s in range(30)]

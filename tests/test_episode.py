@@ -209,6 +209,10 @@ def test_env_rejects_bad_input(world) -> None:
         gymnasium.make(ENV_ID, platform="husky", world=world, episode=episode_in(world))
     with pytest.raises(ValueError, match="episode"):
         gymnasium.make(ENV_ID, world=world, episode=-1)
+    from dataclasses import replace
+
+    with pytest.raises(ValueError, match="goal index out of range"):
+        gymnasium.make(ENV_ID, world=world, episode=replace(episode_in(world), goal_index=5))
     env = gymnasium.make(ENV_ID, world=world, episode=episode_in(world), config=SMALL).unwrapped
     env.reset(seed=0)
     with pytest.raises(ValueError, match="finite"):

@@ -146,6 +146,48 @@ def test_timeout_at_the_budget(world) -> None:
     assert result.path_length_m == 0.0
 
 
+def test_no_heading_means_stop(world) -> None:
+    source = Scripted(heading_rad=None)
+    result = run_episode(world, episode_in(world), source, np.random.default_rng(0), SMALL)
+    assert result.path_length_m == 0.0 and result.termination == "timeout"
+
+
+def test_capture_schedule_does_not_depend_on_the_method(world) -> None:
+    from taric.sim.robot import DriftConfig
+
+    config = EpisodeConfig(
+        camera_width=160,
+        camera_height=120,
+        time_budget_s=40.0,
+        perception_latency_s=1.0,
+        drift=DriftConfig.typical(),
+    )
+    stamps = []
+    for source in (Scripted(heading_rad=0.0), Scripted(heading_rad=1.0, turn=True)):
+        run_episode(world, episode_in(world), source, np.random.default_rng(9), config)
+        stamps.append([stamp for stamp, _ in source.captures])
+    assert stamps[0] == stamps[1]
+    assert len(set(np.round(np.diff(stamps[0]), 6))) > 1  # the jitter is there
+
+
+def test_an_episode_of_another_world_is_rejected(world) -> None:
+    from dataclasses import replace
+
+    with pytest.raises(ValueError, match="episode is for scene"):
+        run_episode(
+            world, replace(episode_in(world), scene_seed=1), Scripted(), np.random.default_rng(0), SMALL
+        )
+
+
+def test_some_sampled_starts_are_cue_available(world) -> None:
+    episodes = [
+        sample_episode(world, "scout_mini", i, min_distance_m=100.0, max_distance_m=200.0, config=SMALL)
+        for i in range(12)
+    ]
+    flags = [e.cue_available_start for e in episodes]
+    assert any(flags) and not all(flags)
+
+
 def test_same_seeds_same_episode(world) -> None:
     def run():
         rng = np.random.default_rng(3)

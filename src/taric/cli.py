@@ -13,6 +13,7 @@ ABLATIONS = ("full", "no_cue_extraction", "2d_memory", "no_grounding", "paper_bo
 
 def _demo(args: argparse.Namespace) -> int:
     from taric.sim.demo import run_sim_demo
+    from taric.sim.episode import EpisodeConfig
 
     config = TaricConfig.for_platform(args.platform).ablation(args.ablation)
     perception = build_vlm(args) if args.vlm else None
@@ -25,6 +26,7 @@ def _demo(args: argparse.Namespace) -> int:
         config=config,
         perception=perception,
         verbose=not args.quiet,
+        episode_config=EpisodeConfig(time_budget_s=args.time_budget_s),
     )
     print(output.summary())
     return 0

@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from taric.sim.episode import Episode, EpisodeConfig, camera_from_base_pose
+from taric.sim.episode import Episode, EpisodeConfig, camera_from_base_pose, check_episode
 from taric.sim.episodes import sample_episode
 from taric.sim.render import Renderer
 from taric.sim.robot import Command, Robot
@@ -71,8 +71,7 @@ class OutdoorVLNEnv(gym.Env):
             )
         else:
             raise ValueError(f"episode must be an Episode or an index >= 0, actual value: {episode!r}")
-        if not 0 <= self.episode.goal_index < len(self.world.objects):
-            raise ValueError(f"goal index out of range: {self.episode.goal_index}")
+        check_episode(self.world, self.episode)
         self.render_mode = render_mode
         self.camera = self.config.camera()
         self.renderer = Renderer(self.world, self.camera, max_range_m=self.config.max_range_m)

@@ -1,17 +1,21 @@
 """One simulated episode with the paper's three layers in simulated time (paper, Runtime Analysis).
 
-* **Perception** every ``perception_period_s`` (2.8 s, with seeded jitter): a frame is rendered at
+* **Perception** every ``perception_period_s`` (2.8 s, with seeded jitter; one model call runs at a
+  time, so when the latency equals the period a capture waits for the model and the jitter only
+  lengthens the period): a frame is rendered at
   the capture time with the robot's ground-truth camera pose (for the picture) and its odometry
   poses (for the navigator); the model result is applied ``perception_latency_s`` later, with the
-  poses of its capture time, never the current ones. One model call runs at a time.
+  poses of its capture time, never the current ones, and guidance is then read out at the current
+  pose.
 * **Guidance** every ``guidance_period_s`` (1 s): ``guide()`` at the current odometry pose gives
   the executable heading. A guidance step is the metrics' step.
 * **Control** every ``control_period_s`` (0.1 s): the robot's controller tracks the heading.
 
 Termination, the same for every method (a project decision; the paper leaves the stop rule open):
 *success* when the robot is within ``stop_radius_m`` (3 m) of the goal with the goal visible
-without full occlusion (the oracle stop of the paper's success definition), *takeover* when it
-enters terrain its platform cannot enter, *timeout* when the time budget runs out.
+without full occlusion (the oracle stop of the paper's success definition; checked every control
+tick), *takeover* when it enters terrain its platform cannot enter, *timeout* when the time budget
+runs out. Guidance without an executable heading stops the robot (it never drives blind).
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ __all__ = [
     "GuidanceSource",
     "StepRecord",
     "camera_from_base_pose",
+    "check_episode",
     "run_episode",
 ]
 
@@ -97,7 +102,9 @@ class EpisodeConfig:
     camera_width: int = 640
     camera_height: int = 480
     hfov_deg: float = 90.0
-    max_range_m: float = 500.0
+    max_range_m: float = 1200.0
+    """Render and ground-truth visibility range: past the 1000 m farthest start, so that a start can
+    be cue-available (a goal 2-4 m wide is ~1 px there: visible to the ground truth, hard to detect)."""
     drift: DriftConfig = field(default_factory=DriftConfig)
 
     def __post_init__(self) -> None:
@@ -183,6 +190,8 @@ def _command(guidance: Guidance | None, max_speed_mps: float) -> Command:
         return Command(heading_rad=None, speed_mps=0.0)
     if guidance.turn_in_place:
         return Command(heading_rad=guidance.turn_target_rad, turn_in_place=True)
+    if guidance.heading_rad is None or not math.isfinite(guidance.heading_rad):
+        return Command(stop=True)  # no executable heading: do not drive blind
     return Command(heading_rad=guidance.heading_rad, speed_mps=max_speed_mps)
 
 
@@ -203,7 +212,9 @@ def run_episode(
     config = config or EpisodeConfig()
     camera = config.camera()
     renderer = renderer or Renderer(world, camera, max_range_m=config.max_range_m)
-    robot = Robot(world, episode.platform, episode.start_xy_yaw, rng, config.drift)
+    check_episode(world, episode)
+    drift_rng, jitter_rng = rng.spawn(2)  # the capture schedule must not depend on the path driven
+    robot = Robot(world, episode.platform, episode.start_xy_yaw, drift_rng, config.drift)
     goal_xy = np.asarray(world.objects[episode.goal_index].position_m[:2])
     navigator.reset(episode.instruction)
     budget_s = config.budget_s(episode)
@@ -218,6 +229,7 @@ def run_episode(
             guidance = navigator.update(pending[1])
             if on_update is not None:
                 on_update(pending[1], guidance)
+            guidance = navigator.guide(robot.odom_from_base)  # read out at the current pose
             updates += 1
             failures += int(bool(getattr(pending[1], "failures", ())))
             pending = None
@@ -226,7 +238,7 @@ def run_episode(
                 t_s + config.perception_latency_s,
                 navigator.perceive(_observe(robot, renderer, camera, config, t_s)),
             )
-            jitter = rng.uniform(-config.perception_jitter_s, config.perception_jitter_s)
+            jitter = jitter_rng.uniform(-config.perception_jitter_s, config.perception_jitter_s)
             next_capture_s = t_s + config.perception_period_s + jitter
         if tick % ticks_per_guidance == 0:
             if guidance is not None:
@@ -245,6 +257,16 @@ def run_episode(
         if outcome.takeover:
             termination = "takeover"
             break
+        if float(np.linalg.norm(robot.gt[:2] - goal_xy)) < config.stop_radius_m and goal_visible(
+            world,
+            episode.goal_index,
+            camera_from_base_pose(robot.world_from_base, config.camera_height_m),
+            max_range_m=config.max_range_m,
+            require_view=False,
+        ):
+            steps.append(_record(world, episode, robot, camera, config, t_s, guidance))
+            termination = "success"
+            break
     final_distance = float(np.linalg.norm(robot.gt[:2] - goal_xy))
     if termination != "success":  # the terminal state is a step too (takeover or budget end)
         steps.append(_record(world, episode, robot, camera, config, t_s, guidance))
@@ -259,6 +281,19 @@ def run_episode(
         perception_updates=updates,
         perception_failures=failures,
     )
+
+
+def check_episode(world: World, episode: Episode) -> None:
+    """The episode must belong to this world (same scene and seed) and name one of its objects."""
+    if (episode.scene, episode.scene_seed) != (world.name, world.seed):
+        raise ValueError(
+            f"episode is for scene {episode.scene!r} seed {episode.scene_seed}, "
+            f"the world is {world.name!r} seed {world.seed}"
+        )
+    if not 0 <= episode.goal_index < len(world.objects):
+        raise ValueError(f"goal index out of range: {episode.goal_index}")
+    if episode.platform not in PLATFORMS:
+        raise ValueError(f"platform must be one of {sorted(PLATFORMS)}, actual value: {episode.platform!r}")
 
 
 def _record(

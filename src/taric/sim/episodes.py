@@ -87,6 +87,7 @@ def sample_episode(
             [0.0, 0.0, 1.0],
         ]
         start_pose[:2, 3] = start_xy
+        start_pose[2, 3] = float(world.ground_at(start_xy))
         cam = camera_from_base_pose(start_pose, config.camera_height_m)
         visible = goal_visible(world, goal_index, cam, config.camera(), max_range_m=config.max_range_m)
         return Episode(

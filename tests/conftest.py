@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from taric.geometry import BASE_FROM_OPTICAL, PinholeCamera, invert_pose, pose_from_xy_yaw, transform_points
+from taric.geometry import PinholeCamera, forward_camera_pose, invert_pose, pose_from_xy_yaw, transform_points
 from taric.perception.base import Perception
 from taric.types import Observation, Phrases
 
@@ -21,12 +21,13 @@ def make_obs(
 ) -> Observation:
     """An observation of a level camera 1 m above a planar base pose."""
     base = pose_from_xy_yaw(x, y, yaw)
-    base_from_cam = np.eye(4)
-    base_from_cam[:3, :3] = BASE_FROM_OPTICAL
-    base_from_cam[2, 3] = CAMERA_HEIGHT_M
     rgb = np.zeros((camera.height, camera.width, 3), dtype=np.uint8)
     return Observation(
-        rgb=rgb, stamp_s=stamp_s, camera=camera, world_from_cam=base @ base_from_cam, world_from_base=base
+        rgb=rgb,
+        stamp_s=stamp_s,
+        camera=camera,
+        world_from_cam=forward_camera_pose(base, CAMERA_HEIGHT_M),
+        world_from_base=base,
     )
 
 

@@ -183,3 +183,12 @@ def test_wrap_angle_range() -> None:
     assert np.all(wrapped >= -math.pi) and np.all(wrapped < math.pi)
     np.testing.assert_allclose(np.cos(wrapped), np.cos(angles), atol=1e-12)
     assert wrap_angle(math.pi) == pytest.approx(-math.pi)
+
+
+def test_forward_camera_pose() -> None:
+    from taric.geometry import forward_camera_pose
+
+    cam = forward_camera_pose(pose_from_xy_yaw(2.0, 3.0, 0.5), 0.8)
+    np.testing.assert_allclose(cam[:3, 3], [2.0, 3.0, 0.8])
+    assert camera_yaw(cam) == pytest.approx(0.5)
+    np.testing.assert_allclose(cam[:3, 1], [0.0, 0.0, -1.0], atol=1e-12)  # optical y points down

@@ -18,6 +18,7 @@ __all__ = [
     "PinholeCamera",
     "camera_yaw",
     "check_pose",
+    "forward_camera_pose",
     "invert_pose",
     "make_pose",
     "pose_from_xy_yaw",
@@ -226,6 +227,14 @@ def _as_rows(values: ArrayLike, n_cols: int, name: str) -> NDArray[np.float64]:
     if not np.all(np.isfinite(array)):
         raise ValueError(f"{name} must be finite, actual value: {array}")
     return array
+
+
+def forward_camera_pose(world_from_base: ArrayLike, height_m: float) -> NDArray[np.float64]:
+    """``world_from_cam`` of a level, forward-looking camera ``height_m`` above the base origin."""
+    base_from_cam = np.eye(4)
+    base_from_cam[:3, :3] = BASE_FROM_OPTICAL
+    base_from_cam[2, 3] = height_m
+    return np.asarray(world_from_base, dtype=np.float64) @ base_from_cam
 
 
 def relative_to_camera(yaw_rad: float, world_from_cam: ArrayLike) -> float:

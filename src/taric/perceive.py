@@ -16,7 +16,7 @@ import numpy as np
 from PIL import Image
 
 from taric.config import TaricConfig
-from taric.geometry import BASE_FROM_OPTICAL, PinholeCamera
+from taric.geometry import PinholeCamera, forward_camera_pose
 from taric.navigator import PerceptionResult, TaricNavigator
 from taric.perception.base import Perception
 from taric.types import Guidance, Observation, Phrases
@@ -98,9 +98,7 @@ def perceive_image(
     config = config or TaricConfig()
     navigator = TaricNavigator(config, perception, camera, np.random.default_rng(0))
     phrases = navigator.reset(instruction)
-    world_from_cam = np.eye(4)
-    world_from_cam[:3, :3] = BASE_FROM_OPTICAL
-    world_from_cam[2, 3] = 1.0
+    world_from_cam = forward_camera_pose(np.eye(4), 1.0)
     obs = Observation(
         rgb=rgb, stamp_s=0.0, camera=camera, world_from_cam=world_from_cam, world_from_base=np.eye(4)
     )

@@ -23,8 +23,8 @@ from numpy.typing import NDArray
 
 from taric.config import TaricConfig
 from taric.geometry import (
-    BASE_FROM_OPTICAL,
     PinholeCamera,
+    forward_camera_pose,
     invert_pose,
     pose_from_xy_yaw,
     transform_points,
@@ -161,13 +161,6 @@ class DemoResult:
     trajectory_xy: NDArray[np.float64]
 
 
-def _camera_pose(world_from_base: NDArray[np.float64], height_m: float) -> NDArray[np.float64]:
-    base_from_cam = np.eye(4)
-    base_from_cam[:3, :3] = BASE_FROM_OPTICAL
-    base_from_cam[2, 3] = height_m
-    return world_from_base @ base_from_cam
-
-
 def _control(guidance: Guidance, yaw_rad: float, dt_s: float) -> tuple[float, float]:
     """Bounded-rate heading tracker: (forward speed m/s, new yaw)."""
     target = guidance.turn_target_rad if guidance.turn_in_place else guidance.heading_rad
@@ -203,7 +196,7 @@ def run_demo(
             rgb=rgb,
             stamp_s=float(step),
             camera=camera,
-            world_from_cam=_camera_pose(base, world.camera_height_m),
+            world_from_cam=forward_camera_pose(base, world.camera_height_m),
             world_from_base=base,
         )
         guidance = navigator.step(obs)

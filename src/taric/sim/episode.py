@@ -29,7 +29,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from taric.geometry import BASE_FROM_OPTICAL, PinholeCamera
+from taric.geometry import PinholeCamera, forward_camera_pose
 from taric.sim.render import Renderer
 from taric.sim.robot import Command, DriftConfig, Robot
 from taric.sim.visibility import goal_visible
@@ -178,11 +178,8 @@ class EpisodeResult:
 
 
 def camera_from_base_pose(world_from_base: NDArray[np.float64], height_m: float) -> NDArray[np.float64]:
-    """world_from_cam of a level, forward-looking camera ``height_m`` above the base."""
-    base_from_cam = np.eye(4)
-    base_from_cam[:3, :3] = BASE_FROM_OPTICAL
-    base_from_cam[2, 3] = height_m
-    return world_from_base @ base_from_cam
+    """``world_from_cam`` of the robot's level, forward-looking camera (``geometry.forward_camera_pose``)."""
+    return forward_camera_pose(world_from_base, height_m)
 
 
 def _command(guidance: Guidance | None, max_speed_mps: float) -> Command:

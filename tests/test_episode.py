@@ -15,7 +15,7 @@ from taric.sim.episodes import load_episodes, sample_episode, save_episodes
 from taric.sim.perception import SimPerception
 from taric.sim.world import NO_OBJECT, Terrain, World, WorldObject
 
-SMALL = EpisodeConfig(camera_width=160, camera_height=120, time_budget_s=400.0, perception_jitter_s=0.0)
+SMALL = EpisodeConfig(image_width_px=160, image_height_px=120, time_budget_s=400.0, perception_jitter_s=0.0)
 
 
 @pytest.fixture(scope="module")
@@ -118,7 +118,9 @@ def test_taric_reaches_a_goal_in_the_open(world) -> None:
 
 def test_results_are_applied_with_their_capture_pose(world) -> None:
     source = Scripted(heading_rad=0.0)
-    config = EpisodeConfig(camera_width=160, camera_height=120, time_budget_s=30.0, perception_jitter_s=0.0)
+    config = EpisodeConfig(
+        image_width_px=160, image_height_px=120, time_budget_s=30.0, perception_jitter_s=0.0
+    )
     run_episode(world, episode_in(world), source, np.random.default_rng(0), config)
     assert source.instruction.startswith("Go to the red library entrance")
     stamps = [stamp for stamp, _ in source.captures]
@@ -139,7 +141,7 @@ def test_takeover_ends_the_episode(world) -> None:
 
 def test_timeout_at_the_budget(world) -> None:
     source = Scripted(heading_rad=1.0, turn=True)  # spins in place forever
-    config = EpisodeConfig(camera_width=160, camera_height=120, time_budget_s=20.0)
+    config = EpisodeConfig(image_width_px=160, image_height_px=120, time_budget_s=20.0)
     result = run_episode(world, episode_in(world), source, np.random.default_rng(0), config)
     assert result.termination == "timeout"
     assert result.duration_s == pytest.approx(20.1, abs=0.11)
@@ -156,8 +158,8 @@ def test_capture_schedule_does_not_depend_on_the_method(world) -> None:
     from taric.sim.robot import DriftConfig
 
     config = EpisodeConfig(
-        camera_width=160,
-        camera_height=120,
+        image_width_px=160,
+        image_height_px=120,
         time_budget_s=40.0,
         perception_latency_s=1.0,
         drift=DriftConfig.typical(),

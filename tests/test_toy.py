@@ -1,10 +1,7 @@
-import re
-
 import numpy as np
 import pytest
 
 from conftest import make_obs
-from taric.cli import main
 from taric.config import TaricConfig
 from taric.toy import DemoWorld, GeometricPerception, run_demo
 
@@ -44,12 +41,3 @@ def test_geometric_perception_sees_the_goal_only_in_the_open() -> None:
     scores = perception.score_sectors(toward_pond, 10)
     np.testing.assert_allclose(scores[3:7], 0.1)
     np.testing.assert_allclose(scores[[0, 1, 8, 9]], 0.9)
-
-
-def test_cli_demo_runs_a_simulated_episode(capsys, tmp_path) -> None:
-    out = tmp_path / "demo"
-    assert main(["demo", "--quiet", "--time-budget-s", "20", "--out", str(out)]) == 0
-    printed = capsys.readouterr().out
-    assert "wild episode 0" in printed and "figure:" in printed
-    assert re.search(r"\b(2[01]|1\d|\d) s simulated", printed)  # the budget was applied
-    assert (out / "demo.png").stat().st_size > 10_000

@@ -325,7 +325,7 @@ class TaricNavigator:
             turn_in_place=turn,
             turn_target_rad=target,
             focus_px=state.focus_px,
-            memory_mean=None if self.memory.mean is None else np.asarray(self.memory.mean).copy(),
+            memory_mean=self.memory.mean,  # a copy, or None
             memory_uncertainty=self.memory.uncertainty,
             cone_half_angle_rad=cone,
             traversable=traversable,

@@ -15,7 +15,6 @@ exploration, goal cue, grounding around the pond, and the memory through the occ
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,6 +32,7 @@ from taric.geometry import (
 )
 from taric.navigator import TaricNavigator
 from taric.perception.base import Perception
+from taric.perception.vlm import split_instruction
 from taric.traversability import sector_edges_rad
 from taric.types import Guidance, Observation, Phrases
 
@@ -88,12 +88,7 @@ class GeometricPerception(Perception):
     goal_phrase: str | None = field(default=None, init=False)
 
     def parse_instruction(self, instruction: str) -> Phrases:
-        match = re.search(r"\bto the (?P<goal>[^.,;]+)[.,;]\s*(?P<route>.*)", instruction)
-        if match is None:
-            phrases = Phrases(goal=instruction, exploration=instruction)
-        else:
-            goal = match["goal"].strip()
-            phrases = Phrases(goal=goal, exploration=match["route"].strip() or goal)
+        phrases = split_instruction(instruction)
         self.goal_phrase = phrases.goal
         return phrases
 

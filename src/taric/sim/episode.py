@@ -99,8 +99,10 @@ class EpisodeConfig:
     platform's top speed. Project decision: with results 2.8-5.6 s old when acted on, the robot
     covers 2-5 m on a stale view; the paper does not state its speed."""
     camera_height_m: float = 0.8
-    camera_width: int = 640
-    camera_height: int = 480
+    image_width_px: int = 640
+    """Camera image width, pixels."""
+    image_height_px: int = 480
+    """Camera image height, pixels."""
     hfov_deg: float = 90.0
     max_range_m: float = 1200.0
     """Render and ground-truth visibility range: past the 1000 m farthest start, so that a start can
@@ -119,7 +121,7 @@ class EpisodeConfig:
             raise ValueError(f"perception_latency_s must be >= 0, actual value: {self.perception_latency_s}")
 
     def camera(self) -> PinholeCamera:
-        return PinholeCamera.from_hfov(self.camera_width, self.camera_height, math.radians(self.hfov_deg))
+        return PinholeCamera.from_hfov(self.image_width_px, self.image_height_px, math.radians(self.hfov_deg))
 
     def budget_s(self, episode: Episode) -> float:
         if self.time_budget_s is not None:

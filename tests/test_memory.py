@@ -388,6 +388,99 @@ def test_unexplained_observations_do_not_restart_the_paper_memory() -> None:
     assert memory.n_reinits == 0 and memory.initialized
 
 
+FULL_IMAGE = np.array([0.0, 0.0, float(CAMERA.width), float(CAMERA.height)])
+
+
+def near_the_belief(memory: ParticleCueMemory, distance_m: float, yaw_offset_rad: float = 0.0) -> np.ndarray:
+    """A camera ``distance_m`` (horizontal) south of the memory mean, facing it (plus an offset)."""
+    mean = memory.mean
+    position = np.array([mean[0], mean[1] - distance_m, 1.0])
+    return looking_at(position, mean, yaw_offset_rad)
+
+
+def test_looking_twice_at_an_empty_belief_releases_it() -> None:
+    memory, _ = initialised_memory()
+    pose = near_the_belief(memory, 5.0)
+    assert memory.observe_absent(pose, FULL_IMAGE) is False  # one look may be an occlusion
+    assert memory.initialized
+    assert memory.observe_absent(pose, FULL_IMAGE) is True
+    assert not memory.initialized and memory.mean is None and memory.n_releases == 1
+    assert memory.n_buffered == 0 and memory.n_outliers == 0
+    assert memory.observe_absent(pose, FULL_IMAGE) is False  # nothing left to release
+
+
+@pytest.mark.parametrize(
+    ("distance_m", "yaw_offset_rad", "region"),
+    [
+        (9.0, 0.0, FULL_IMAGE),  # beyond release_radius_m = 8 m
+        (5.0, math.pi, FULL_IMAGE),  # behind the camera
+        (5.0, math.radians(60.0), FULL_IMAGE),  # in front but outside the 90 deg field of view
+        (5.0, 0.0, np.array([0.0, 0.0, 200.0, 480.0])),  # the goal was searched elsewhere
+    ],
+)
+def test_steps_that_did_not_look_at_the_belief_keep_it(distance_m, yaw_offset_rad, region) -> None:
+    memory, _ = initialised_memory()
+    pose = near_the_belief(memory, distance_m, yaw_offset_rad)
+    for _ in range(5):
+        assert memory.observe_absent(pose, region) is False
+    assert memory.initialized and memory.n_releases == 0
+    # they are neutral: two real looks still release it
+    looked = near_the_belief(memory, 5.0)
+    assert memory.observe_absent(looked, FULL_IMAGE) is False
+    assert memory.observe_absent(looked, FULL_IMAGE) is True
+
+
+def test_a_visible_step_between_two_empty_looks_keeps_the_belief() -> None:
+    memory, goal = initialised_memory()
+    pose = near_the_belief(memory, 5.0)
+    assert memory.observe_absent(pose, FULL_IMAGE) is False
+    seen = looking_at(np.array([12.0, 0.0, 1.0]), goal)
+    memory.observe(focus_of(goal, seen), seen)
+    assert memory.observe_absent(near_the_belief(memory, 5.0), FULL_IMAGE) is False
+    assert memory.initialized and memory.n_releases == 0
+
+
+@pytest.mark.parametrize(
+    "config", [PAPER, MemoryConfig(release_radius_m=None)], ids=["paper-preset", "disabled"]
+)
+def test_negative_evidence_is_off_in_the_paper_preset_and_when_disabled(config: MemoryConfig) -> None:
+    memory, _ = initialised_memory(config)
+    pose = near_the_belief(memory, 5.0)
+    for _ in range(4):
+        assert memory.observe_absent(pose, FULL_IMAGE) is False
+    assert memory.initialized
+
+
+def test_a_released_memory_bootstraps_again() -> None:
+    memory, goal = initialised_memory()
+    pose = near_the_belief(memory, 5.0)
+    memory.observe_absent(pose, FULL_IMAGE)
+    memory.observe_absent(pose, FULL_IMAGE)
+    assert not memory.initialized
+    drive(memory, goal, np.arange(0.0, 12.0), np.random.default_rng(7))
+    assert memory.initialized and np.linalg.norm(memory.mean - goal) < 1.5
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        ((np.eye(3), FULL_IMAGE), "world_from_cam"),
+        ((np.eye(4), np.array([0.0, 1.0])), "region_px"),
+    ],
+)
+def test_observe_absent_rejects_bad_input(args, match: str) -> None:
+    memory, _ = initialised_memory()
+    with pytest.raises(ValueError, match=match):
+        memory.observe_absent(*args)
+
+
+def test_release_settings_are_validated() -> None:
+    with pytest.raises(ValueError, match="release_radius_m"):
+        MemoryConfig(release_radius_m=0.0)
+    with pytest.raises(ValueError, match="release_after"):
+        MemoryConfig(release_after=0)
+
+
 @pytest.mark.parametrize("bootstrap", ["robust", "paper"])
 def test_all_particles_behind_the_camera_leave_the_weights_unchanged(bootstrap: str) -> None:
     memory, goal = initialised_memory(MemoryConfig(ess_fraction=1e-6, bootstrap=bootstrap))

@@ -330,3 +330,48 @@ def test_a_stale_view_keeps_the_previous_exploration_bearing() -> None:
     assert plain.stats.stale_views == 0
     with pytest.raises(ValueError, match="stale_view_rad"):
         CueConfig(stale_view_rad=0.0)
+
+
+@pytest.mark.parametrize(("ablation", "released"), [("full", True), ("paper_bootstrap", False)])
+def test_an_empty_belief_looked_at_up_close_is_released(ablation: str, released: bool) -> None:
+    """Negative evidence (MemoryConfig.release_radius_m): twice in view within 8 m and not seen,
+    the belief is dropped and guidance returns to exploration; the paper preset keeps it."""
+    perception = ScriptedPerception()
+    navigator = navigator_for(perception, TaricConfig().ablation(ablation))
+    drive_visible(navigator, perception)
+    assert navigator.memory.initialized
+    perception.goal_visible = False  # e.g. the belief was a distractor's, now plainly not the goal
+    mean = navigator.memory.mean
+    x, y = float(mean[0]) - 4.0, float(mean[1]) - 3.0  # 5 m away, facing the mean
+    modes = [navigator.step(make_obs(x, y, true_yaw(mean, x, y), stamp_s=20 + i)).mode for i in range(3)]
+    if released:
+        assert modes == ["memory", "exploration", "exploration"]
+        assert navigator.stats.memory_releases == 1 and not navigator.memory.initialized
+    else:
+        assert modes == ["memory"] * 3
+        assert navigator.stats.memory_releases == 0 and navigator.memory.initialized
+
+
+def test_a_blocked_memory_cone_is_not_turned_back_to_from_its_fallback() -> None:
+    """The memory's cone is blocked in view, so guidance falls back to the exploration heading and
+    the robot turns there: the memory bearing, now out of view, must not pull it straight back
+    (that loop turned the robot on the spot every 2.8 s for the rest of an episode)."""
+    perception = ScriptedPerception()
+    config = TaricConfig()
+    narrow = replace(config, memory=replace(config.memory, theta_max_rad=math.radians(20.0)))
+    navigator = navigator_for(perception, narrow)
+    _, (x, y) = drive_visible(navigator, perception)
+    perception.goal_visible = False
+    x, y = x - 20.0, y - 20.0
+    to_memory = true_yaw(navigator.memory.mean, x, y)
+    perception.sector_scores = np.array([0.9] + [0.1] * 9)  # only the leftmost sector (40.5 deg) is free
+    for _ in range(navigator.config.traversability.std_window):
+        blocked = navigator.step(make_obs(x, y, to_memory))
+    assert blocked.mode == "exploration" and not blocked.turn_in_place
+    assert blocked.heading_rad == pytest.approx(float(wrap_angle(to_memory + CENTERS[0])))
+    # the robot has turned towards that heading and beyond: the memory bearing is out of view
+    perception.sector_scores = np.full(10, 0.9)
+    turned = navigator.step(make_obs(x, y, to_memory + math.radians(55.0)))
+    assert not turned.turn_in_place
+    assert turned.heading_rad is not None
+    assert abs(wrap_angle(turned.heading_rad - (to_memory + math.radians(55.0)))) < CAMERA.hfov_rad / 2.0

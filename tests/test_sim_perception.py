@@ -327,6 +327,28 @@ def test_distractor_confusion_falls_with_its_apparent_size() -> None:
     assert big - constant.background_mean == pytest.approx(constant.goal_max_score * gain)
 
 
+def test_distractor_confusion_is_resolved_by_its_size_in_the_whole_frame() -> None:
+    """A tile holding only the corner of a large distractor is not read as the goal: the model sees
+    the whole object (n_res applies to its pixels in the frame, not in the tile)."""
+    config = SimPerceptionConfig(size_log_std=0.0, background_std=0.0, miss_scale_px=0.0)
+    corner = np.array([[40.0, 30.0, 42.0, 32.0]])  # 2 x 2 px of the 40 x 60 px block
+
+    def response(frame: Frame) -> float:
+        sim = SimPerception(WORLD, np.random.default_rng(0), config)
+        sim.parse_instruction(GENERATED)
+        return float(sim.score_tiles(observe(frame), corner, sim.phrases.goal)[0]) - config.background_mean
+
+    sim = SimPerception(WORLD, np.random.default_rng(0), config)
+    sim.parse_instruction(GENERATED)
+    gain = sim._model(sim.phrases.goal).gain[KIOSK]
+    tile_response = config.goal_max_score * -math.expm1(-4 / config.goal_saturation_px)
+    small, large = response(block(2, 2, KIOSK)), response(block(40, 60, KIOSK))
+    assert small == pytest.approx(tile_response * gain / (1.0 + 4 / config.distractor_resolve_px))
+    assert large == pytest.approx(tile_response * gain / (1.0 + 2400 / config.distractor_resolve_px))
+    assert large < 0.1 * small
+    assert response(block(40, 60, GOAL)) == pytest.approx(tile_response)  # the goal is never resolved away
+
+
 # -- exploration tiles ---------------------------------------------------------------------------
 
 
@@ -610,11 +632,13 @@ def reference_tiles(
     if model.use_goal and relevant and tiles:
         n = np.array([[np.sum(ids[tile] == j) for tile in tiles] for j in relevant], dtype=np.float64)
         seen = rng.random(n.shape) >= np.exp(-n / max(cfg.miss_scale_px, 1e-12))
-        size = n * np.exp(rng.normal(0.0, cfg.size_log_std, n.shape))
+        eps = rng.normal(0.0, cfg.size_log_std, n.shape)
+        size = n * np.exp(eps)
         gain = np.array([np.full(len(tiles), model.gain[j]) for j in relevant])
         for row, j in enumerate(relevant):
-            if j != model.goal_index:  # a distractor resolves as it grows
-                gain[row] = model.gain[j] / (1.0 + size[row] / cfg.distractor_resolve_px)
+            if j != model.goal_index:  # a distractor resolves as it grows in the whole frame
+                whole = np.sum(ids == j) * np.exp(eps[row])
+                gain[row] = model.gain[j] / (1.0 + whole / cfg.distractor_resolve_px)
         e = seen * gain * cfg.goal_max_score * (1.0 - np.exp(-size / cfg.goal_saturation_px))
         evidence = 1.0 - np.prod(1.0 - e, axis=0)
     if model.use_exploration:

@@ -182,6 +182,17 @@ class MemoryConfig:
     leave a wrong belief (paper failure mode 2)."""
     reinit_gate_sigmas: float = 5.0
     """Robust preset: reprojection distance, in sigma_obs, beyond which a particle does not explain o_t."""
+    release_radius_m: float | None = 8.0
+    """Robust preset, negative evidence (project extension; the paper is silent on arriving at a
+    belief with nothing there): a step whose goal cue stays below the gate *looked at* the belief
+    when the memory mean lies in front of the camera, within this horizontal distance, in the
+    image columns the goal was searched in. After ``release_after`` such steps with no visible
+    step between them the belief is dropped and guidance returns to exploration (the next visible
+    cues bootstrap a new one). Why: a belief triangulated on a distractor sits where no goal is,
+    and the literal readout steers into it for ever: the robot circles the point until the budget
+    ends. At 8 m a 2-4 m goal spans 80-160 px, which no gate misses twice. None disables."""
+    release_after: int = 2
+    """Robust preset: steps that looked at the belief and saw no goal before it is dropped."""
     theta_min_rad: float = math.radians(15.0)
     """Cone half-angle at zero uncertainty."""
     theta_max_rad: float = math.radians(60.0)
@@ -216,6 +227,14 @@ class MemoryConfig:
         _require(
             isinstance(self.reinit_after, int) and self.reinit_after >= 0,
             f"reinit_after must be an int >= 0, actual value: {self.reinit_after!r}",
+        )
+        _require(
+            self.release_radius_m is None or self.release_radius_m > 0.0,
+            f"release_radius_m must be None or > 0, actual value: {self.release_radius_m}",
+        )
+        _require(
+            isinstance(self.release_after, int) and self.release_after >= 1,
+            f"release_after must be an int >= 1, actual value: {self.release_after!r}",
         )
         _require(
             self.reinit_gate_sigmas > 0.0,

@@ -78,6 +78,16 @@ What it does:
    one spot, or a robot turning in place, cannot wipe it. One explained view clears the outliers.
    Why: a belief seeded on a distractor, or left behind by odometry drift (paper failure mode
    2), cannot move with 0.1 m diffusion, and every later view of the real goal would be ignored.
+7. Negative evidence (robust preset only, :meth:`ParticleCueMemory.observe_absent`). A step whose
+   goal cue stays below the gate *looked at* the belief when the mean lies in front of the
+   camera, within ``release_radius_m`` (horizontal) and inside the image columns the goal was
+   searched in. After ``release_after`` such steps with no visible step between them the belief
+   is released (particles, bootstrap buffer and outliers cleared; the counters kept), so the
+   navigator falls back to exploration and the next visible rays bootstrap afresh. Why: a belief
+   on a distractor is explained by every view of that distractor, so step 6 never replaces it,
+   and the readout steers into the point for ever once the distractor no longer passes the gate
+   up close (in the benchmark, 25 of 60 Wild units ended stuck circling such a point). Steps that
+   did not look at the belief are neutral.
 
 Measured (M = 200, 640x480, 90 deg hfov; final position error, worst bearing error seen from
 the last camera, and err^2 / c with c the reported uncertainty), tests/test_memory.py:
@@ -237,7 +247,9 @@ class ParticleCueMemory:
 
     Counters: ``n_observations`` (visible steps fed to :meth:`observe`), ``n_updates``
     (particle-filter updates, paper Eq. (4); the robust bootstrap replays its buffered rays as
-    updates), ``n_resamples`` (systematic resamplings, ESS < ess_fraction * M).
+    updates), ``n_resamples`` (systematic resamplings, ESS < ess_fraction * M), ``n_reinits``
+    (beliefs replaced by outliers, step 6), ``n_releases`` (beliefs dropped on negative evidence,
+    step 7).
     ``config.kind`` is not read here: the "2d" ablation memory is a different component.
     """
 
@@ -276,6 +288,8 @@ class ParticleCueMemory:
         self.n_updates = 0
         self.n_resamples = 0
         self.n_reinits = 0
+        self.n_releases = 0
+        self._looked_empty = 0
 
     @property
     def config(self) -> MemoryConfig:
@@ -364,6 +378,7 @@ class ParticleCueMemory:
         focus = _vector(focus_px, 2, "focus_px")
         pose = check_pose(world_from_cam, "world_from_cam")
         self.n_observations += 1
+        self._looked_empty = 0
         rotation, origin = pose[:3, :3], pose[:3, 3]
         if self._particles is None:
             ray = self._ray(focus, rotation, origin)
@@ -375,6 +390,35 @@ class ParticleCueMemory:
             self._unexplained.clear()
             return True
         return self._restart_from_unexplained(self._ray(focus, rotation, origin))
+
+    def observe_absent(self, world_from_cam: ArrayLike, region_px: ArrayLike) -> bool:
+        """Feed one step whose goal cue stayed below the gate (module doc step 7, robust preset).
+
+        ``region_px`` (u0, v0, u1, v1) is the image box the goal pyramid was laid over. Returns
+        whether the belief was released now. Raises ValueError naming a malformed argument.
+        """
+        pose = check_pose(world_from_cam, "world_from_cam")
+        region = _vector(region_px, 4, "region_px")
+        radius_m = self._config.release_radius_m
+        if self._config.bootstrap != "robust" or radius_m is None or self._particles is None:
+            return False
+        mean = self._compute_readout()[0]
+        offset = mean - pose[:3, 3]
+        in_cam = pose[:3, :3].T @ offset
+        if in_cam[2] <= _IN_FRONT_Z_M or math.hypot(offset[0], offset[1]) > radius_m:
+            return False
+        u = self._camera.fx * in_cam[0] / in_cam[2] + self._camera.cx
+        if not region[0] <= u < region[2]:
+            return False
+        self._looked_empty += 1
+        if self._looked_empty < self._config.release_after:
+            return False
+        self._buffer.clear()
+        self._unexplained.clear()
+        self._particles = self._log_w = self._w = self._readout = None
+        self._looked_empty = 0
+        self.n_releases += 1
+        return True
 
     def _ray(
         self, focus: NDArray[np.float64], rotation: NDArray[np.float64], origin: NDArray[np.float64]

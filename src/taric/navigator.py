@@ -15,7 +15,11 @@ Decisions where the paper is silent (documented in the README):
   latched, and while it lasts an out-of-view bearing is not turned back to (the view there was
   just found blocked) but grounded by G like any other, which snaps it to the traversable
   sector nearest to it, so the robot follows the obstacle's edge. The detour ends when a
-  bearing in view is traversable as it is, or at ``reset``.
+  bearing in view is traversable as it is, or at ``reset``. A memory bearing whose cone is
+  blocked in view starts a detour too (on its side), and the exploration heading it falls back
+  to does not end it: only the memory bearing itself, in view and traversable, does. Without
+  this the robot turned to the out-of-view memory bearing, found it blocked, turned back to the
+  exploration heading, and again, every 2.8 s, without ever driving (seen in the benchmark).
 * **Grounding frame.** Sector evidence is camera-relative at capture time, so bearings are
   grounded relative to the capture camera's yaw, also when ``guide`` runs at a later pose.
 * **Stale views.** A frame without a visible goal captured facing more than
@@ -67,6 +71,8 @@ class NavigatorStats:
     """Degraded perception calls by part: parse, exploration, goal, sectors."""
     modes: Counter[str] = field(default_factory=Counter)
     """Guidance mode of each integrated step."""
+    memory_releases: int = 0
+    """Beliefs dropped on negative evidence (``MemoryConfig.release_radius_m``)."""
     stale_views: int = 0
     """Steps ignored for guidance as stale views: no visible goal, captured facing too far from
     the last commanded heading (``CueConfig.stale_view_rad``)."""
@@ -267,6 +273,9 @@ class TaricNavigator:
             goal = goal_cue(*result.pyramid_scores, result.region, cues)
         visible = goal is not None and goal.visible
         goal_bearing = pixel_bearing(self.camera, world_from_cam, goal.top_px) if visible else None
+        if goal is not None and not visible and isinstance(self.memory, ParticleCueMemory):
+            # negative evidence: the model looked where the belief is and saw no goal
+            self.stats.memory_releases += int(self.memory.observe_absent(world_from_cam, result.region))
 
         stale = (
             not visible
@@ -336,8 +345,14 @@ class TaricNavigator:
             cone = cone_half_angle_rad(self.memory.uncertainty, self.config.memory)
         heading, turn, target = self._ground(bearing, traversable, cone, state.world_from_cam)
         if mode == "memory" and heading is None and not turn:
+            # the memory's cone is blocked in this view: a detour on the memory bearing's side,
+            # which the exploration heading it falls back to does not end
+            if self._detour_side is None:
+                self._detour_side = 1.0 if relative_to_camera(bearing, state.world_from_cam) >= 0.0 else -1.0
             mode, bearing = "exploration", state.fallback_bearing_rad
-            heading, turn, target = self._ground(bearing, traversable, None, state.world_from_cam)
+            heading, turn, target = self._ground(
+                bearing, traversable, None, state.world_from_cam, may_end_detour=False
+            )
         self._command_yaw_rad = target if turn else heading
         return Guidance(
             stamp_s=state.stamp_s,
@@ -370,11 +385,13 @@ class TaricNavigator:
         traversable: NDArray[np.bool_],
         cone_rad: float | None,
         world_from_cam: NDArray[np.float64],
+        *,
+        may_end_detour: bool = True,
     ) -> tuple[float | None, bool, float | None]:
         """(heading, turn_in_place, turn_target) for a world-yaw bearing (decisions: module docstring).
 
         With ``cone_rad`` a failed grounding returns (None, False, None) so that the caller can
-        fall back to the exploration heading.
+        fall back to the exploration heading; that fallback passes ``may_end_detour=False``.
         """
         cam_yaw = camera_yaw(world_from_cam)
         rel = relative_to_camera(bearing_rad, world_from_cam)
@@ -387,7 +404,7 @@ class TaricNavigator:
             rel, self.sector_centers_rad, traversable, cone_rad, sector_width_rad=self._sector_width_rad
         )
         if grounded is not None:
-            if not outside and grounded == rel:
+            if may_end_detour and not outside and grounded == rel:
                 self._detour_side = None
             return float(wrap_angle(cam_yaw + grounded)), False, None
         if cone_rad is not None:

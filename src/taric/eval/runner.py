@@ -131,13 +131,15 @@ RECORD_FIELDS = (
     "perception_updates",
     "degraded_updates",
     "perception_failures",
+    "memory_releases",
 )
 """Every line of ``episodes.jsonl`` has these keys. ``survival_m`` is L_survive of the CFSR with
 the progress window W = 5 (computed for every episode; the CFSR uses failed ones only);
 ``ended_cue_free`` whether the termination step was cue-free (``metrics.ended_cue_free`` with its
 default window of 1 step, DESIGN 5's definition; Fail@CF counts it over failed episodes);
 ``degraded_updates`` perception results with a failed part, ``perception_failures`` failed
-perception calls (the policy's count)."""
+perception calls (the policy's count), ``memory_releases`` beliefs TARIC's memory dropped on
+negative evidence (0 for the methods without that memory)."""
 
 KEY_FIELDS = ("method", "scene", "episode", "seed", "platform")
 
@@ -462,6 +464,7 @@ def episode_record(result: EpisodeResult, world: World, *, method: str, seed: in
         "perception_updates": int(result.perception_updates),
         "degraded_updates": int(result.perception_failures),
         "perception_failures": int(getattr(stats, "perception_failures", result.perception_failures)),
+        "memory_releases": int(getattr(stats, "memory_releases", 0)),
     }
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in record.items()}
 

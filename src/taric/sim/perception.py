@@ -31,7 +31,7 @@ s_max = ``goal_max_score``, n0 = ``goal_saturation_px``, u_ij ~ U(0, 1), n_miss 
 weak peak that is often missed altogether (1 px: missed 72 % of the time, 10 px: 4 %), so its
 evidence is intermittent, as a VLM's is.
 a_goal = 1; any other object is a distractor with
-a_j = a0_j / (1 + n_j exp(eps_ij) / n_res),
+a_j = a0_j / (1 + N_j exp(eps_ij) / n_res), N_j the object's pixels in the whole frame,
 a0_j = min(``distractor_max``, w_word * |T_j & T_g| / |T_g| + w_colour * max(0, 1 - |c_j - c_g| / r)),
 T the word sets (T_g: the phrase's and the goal object's words), c the RGB colours, r =
 ``colour_radius``, w = ``distractor_word_weight``, ``distractor_colour_weight``, n_res =
@@ -39,7 +39,10 @@ T the word sets (T_g: the phrase's and the goal object's words), c the RGB colou
 a few pixels reads like the "wooden pavilion" asked for, a wooden bench filling a tile is plainly a
 bench (a VLM sees an object's category only once it spans a few of its image tokens; Qwen2.5-VL
 merges 28 x 28 px into one token at 640 x 480). Without this, a distractor beside the path kept
-passing the gate from any distance, up to the moment the robot reached it. Objects combine by
+passing the gate from any distance, up to the moment the robot reached it. The size that resolves
+the category is the object's in the whole frame, not in the tile: the model sees the whole bench,
+so a tile holding only the edge of a bench 5 m away is not read as the pavilion (with the count
+per tile, such edge tiles kept the gate open and the robot parked at the bench). Objects combine by
 a noisy OR, e_i = 1 - prod_j (1 - e_ij), and the score is s_i = clip(e_i + b_i, 0, 1) with
 background b_i ~ N(``background_mean``, ``background_std``).
 
@@ -505,10 +508,14 @@ class SimPerception(Perception):
         )
         counts = cells.box_sums(cell_counts).astype(np.float64)  # (k, N): n_ij, exact integer sums
         seen = self.rng.random(counts.shape) >= np.exp(-counts / max(cfg.miss_scale_px, 1e-12))
-        size = counts * np.exp(self.rng.normal(0.0, cfg.size_log_std, counts.shape))
-        gain = model.gain[relevant, None]  # distractors resolve with size; the goal keeps a = 1
+        size_noise = self.rng.normal(0.0, cfg.size_log_std, counts.shape)
+        size = counts * np.exp(size_noise)
+        # distractors resolve with their size in the whole frame (the model sees the whole object,
+        # not one tile of it); the goal keeps a = 1
+        gain = model.gain[relevant, None]
+        whole = np.diff(frame.pixel_start)[relevant, None] * np.exp(size_noise)
         distractor = relevant[:, None] != (-1 if model.goal_index is None else model.goal_index)
-        gain = np.where(distractor, gain / (1.0 + size / cfg.distractor_resolve_px), gain)
+        gain = np.where(distractor, gain / (1.0 + whole / cfg.distractor_resolve_px), gain)
         strength = seen * gain * cfg.goal_max_score
         response = strength * -np.expm1(-size / cfg.goal_saturation_px)
         return 1.0 - np.prod(1.0 - response, axis=0)

@@ -163,6 +163,21 @@ def test_every_method_counts_perception_failures_and_keeps_going(name: str) -> N
     assert p.stats.steps == 0 and p.stats.failures["goal"] == 0 and p.stats.failures["parse"] == 1
 
 
+def test_taric_policy_stats_carry_every_navigator_counter() -> None:
+    """The benchmark records the policy's stats: each NavigatorStats field must come through."""
+    import dataclasses
+
+    perception = ScriptedPerception(goal_visible=True)
+    p = make_policy("taric", perception, platform="scout_mini", rng=np.random.default_rng(0))
+    p.reset(INSTRUCTION)
+    for i in range(3):
+        p.act(make_obs(float(i), 0.0, 0.0, stamp_s=float(i)))
+    navigator = p._navigator
+    navigator.stats.memory_releases, navigator.stats.stale_views = 2, 5  # every counter non-default
+    for field in dataclasses.fields(navigator.stats):
+        assert getattr(p.stats, field.name) == getattr(navigator.stats, field.name), field.name
+
+
 @pytest.mark.parametrize("name", BASELINES)
 def test_baselines_enforce_the_call_order(name: str) -> None:
     p = make_policy(name, ScriptedPerception(), platform="go1", rng=np.random.default_rng(0))

@@ -14,9 +14,12 @@ from taric.eval.report import (
     ablation_table,
     aggregate,
     cfsr_curve,
+    diagnostics,
+    diagnostics_table,
     format_cell,
     grass_share,
     main_table,
+    net_progress,
     write_report,
 )
 from taric.eval.runner import BenchmarkConfig, SceneSpec, read_results, run_benchmark
@@ -113,6 +116,45 @@ def test_tables_follow_the_paper_layout():
     assert "w/o Cue Extraction" not in ablation  # not run
 
 
+def test_net_progress_known_values():
+    assert net_progress(800.0, 0.0) == 1.0
+    assert net_progress(800.0, 800.0) == 0.0
+    assert net_progress(800.0, 200.0) == pytest.approx(0.75)
+    assert net_progress(800.0, 1000.0) == pytest.approx(-0.25)  # ended farther than it started
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="start_distance_m"):
+            net_progress(bad, 10.0)
+
+
+def test_diagnostics_by_hand():
+    def unit(method, episode, seed, termination, final_m, goal_steps, visible_steps):
+        return {
+            "method": method, "scene": "wild", "episode": episode, "seed": seed,
+            "termination": termination, "final_distance_m": final_m,
+            "mode_steps": {"goal": goal_steps, "exploration": 5}, "visible_steps": visible_steps,
+        }  # fmt: skip
+
+    records = [
+        unit("taric", 0, 0, "success", 2.0, 30, 25),
+        unit("taric", 0, 1, "stuck", 900.0, 200, 0),
+        unit("taric", 1, 0, "timeout", 300.0, 0, 0),
+        unit("nomad-style", 0, 0, "takeover", 500.0, 1, 4),
+    ]
+    starts = {("wild", 0): 1000.0, ("wild", 1): 600.0}
+    rows = diagnostics(records, starts)
+    taric = rows[("wild", "taric")]
+    assert taric["units"] == 3
+    assert (taric["success"], taric["takeover"], taric["stuck"], taric["timeout"]) == pytest.approx(
+        (1 / 3, 0.0, 1 / 3, 1 / 3)
+    )
+    assert taric["median_progress"] == pytest.approx(0.5)  # progress 0.998, 0.1, 0.5
+    assert (taric["goal_steps"], taric["visible_steps"]) == (230, 25)
+    assert rows[("wild", "nomad-style")]["takeover"] == 1.0
+    table = diagnostics_table(rows, ["wild"])
+    assert "| wild | TARIC (ours) | 3 | 33 % | 0 % | 33 % | 33 % | +0.50 | 230 | 25 |" in table
+    assert "Our simulator, not the paper's numbers." in table
+
+
 def test_grass_share_of_a_path(tmp_path):
     from taric.sim.world import NO_OBJECT, World
 
@@ -155,11 +197,16 @@ def test_report_of_a_real_run(run_dir, tmp_path):
     output = write_report(run_dir, tmp_path, episode=("wild", 1), seed=1, iou_views=3)
     names = {p.name for p in output.files}
     assert {"table_main.md", "table_main.tex", "table_ablation.md", "table_iou.md", "summary.json"} <= names
+    assert "table_diagnostics.md" in names
     assert {"cfsr_vs_distance.png", "trajectories-wild-e1-s1.png", "platform-wild-e1-s1.png"} <= names
     summary = json.loads((tmp_path / "summary.json").read_text())
     expected = aggregate(read_results(run_dir))[("wild", "taric")]
     assert summary["wild/taric"]["sr"][0] == pytest.approx(expected["sr"][0])
     assert summary["wild/taric"]["seeds"] == 2
+    diagnosis = summary["diagnostics"]["wild/taric"]
+    assert diagnosis["units"] == len([r for r in read_results(run_dir) if r["method"] == "taric"])
+    assert sum(diagnosis[name] for name in ("success", "takeover", "stuck", "timeout")) == pytest.approx(1.0)
+    assert -1.0 < diagnosis["median_progress"] <= 1.0
     table = (tmp_path / "table_main.md").read_text()
     assert "| TARIC (ours) | " + format_cell("sr", expected["sr"]) in table
     assert "| w/o 3D Cue Memory |" in (tmp_path / "table_ablation.md").read_text()

@@ -7,6 +7,10 @@ Writes into ``DIR/report`` (or ``out_dir``):
 * ``table_ablation.md`` / ``.tex``: the ablation table (w/o Cue Extraction, w/o 3D Cue Memory,
   w/o Trav. Grounding, Full system; SR, SPL, Fail@CF, CFSR@50), per scene;
 * ``table_iou.md`` / ``.tex``: traversability IoU per perception backend (``taric.eval.iou``);
+* ``table_diagnostics.md``: why units end as they do, pooled over seeds and episodes per (scene,
+  method): the share of each termination, the median net progress towards the goal
+  (``net_progress``), and the goal-mode guidance steps against those with the goal visible in
+  the ground truth (many more goal-mode steps than visible ones: the gate passed on distractors);
 * ``summary.json``: every number of the tables, machine-readable;
 * ``cfsr_vs_distance.png``: CFSR@D against D (0-100 m) per method and scene;
 * ``trajectories-<scene>-e<i>-s<seed>.png``: every method on one episode, blue where the goal was
@@ -54,12 +58,16 @@ from taric.eval.runner import (
 __all__ = [
     "ABLATIONS",
     "MAIN_METRICS",
+    "TERMINATIONS",
     "ReportOutput",
     "ablation_table",
     "aggregate",
     "cfsr_curve",
+    "diagnostics",
+    "diagnostics_table",
     "format_cell",
     "main_table",
+    "net_progress",
     "plot_cfsr_vs_distance",
     "plot_platforms",
     "plot_trajectories",
@@ -242,6 +250,65 @@ def _latex_header(column: str) -> str:
 
 def _latex(text: str) -> str:
     return text.replace("_", r"\_").replace("&", r"\&").replace("%", r"\%")
+
+
+# -- diagnostics ----------------------------------------------------------------------------------
+
+TERMINATIONS = ("success", "takeover", "stuck", "timeout")
+
+
+def net_progress(start_distance_m: float, final_distance_m: float) -> float:
+    """Share of the straight-line start distance to the goal closed at the end: 1 at the goal, 0 where
+    it started from, negative when the robot ended farther away than it started."""
+    if not (math.isfinite(start_distance_m) and start_distance_m > 0.0):
+        raise ValueError(f"start_distance_m must be finite and > 0, actual value: {start_distance_m!r}")
+    return 1.0 - float(final_distance_m) / float(start_distance_m)
+
+
+def diagnostics(records: Iterable[dict], start_distance_m: Mapping[tuple[str, int], float]) -> dict:
+    """``{(scene, method): {"units", <termination share>..., "median_progress", "goal_steps",
+    "visible_steps"}}`` pooled over seeds and episodes; ``start_distance_m[(scene, episode)]`` is the
+    straight-line start-to-goal distance of each episode."""
+    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for record in records:
+        groups[(record["scene"], record["method"])].append(record)
+    out = {}
+    for key, group in sorted(groups.items()):
+        row: dict = {"units": len(group)}
+        for name in TERMINATIONS:
+            row[name] = sum(r["termination"] == name for r in group) / len(group)
+        progress = [
+            net_progress(start_distance_m[(r["scene"], r["episode"])], r["final_distance_m"]) for r in group
+        ]
+        row["median_progress"] = float(np.median(progress))
+        row["goal_steps"] = int(sum(r["mode_steps"].get("goal", 0) for r in group))
+        row["visible_steps"] = int(sum(r["visible_steps"] for r in group))
+        out[key] = row
+    return out
+
+
+def diagnostics_table(rows: Mapping[tuple[str, str], dict], scenes: Sequence[str]) -> str:
+    """Markdown of ``diagnostics``: one row per (scene, method)."""
+    lines = [
+        "| Scene | Method | units | success | takeover | stuck | timeout | median net progress "
+        "| goal-mode steps | goal-visible steps |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for scene in scenes:
+        for method in _order(m for (s, m) in rows if s == scene):
+            row = rows[(scene, method)]
+            shares = " | ".join(f"{100.0 * row[name]:.0f} %" for name in TERMINATIONS)
+            lines.append(
+                f"| {scene} | {_display(method)} | {row['units']} | {shares} | {row['median_progress']:+.2f} "
+                f"| {row['goal_steps']} | {row['visible_steps']} |"
+            )
+    note = (
+        "\nPooled over seeds and episodes. Net progress: 1 - final / start straight-line distance to the "
+        "goal (1 at the goal, < 0 farther than the start). Goal-mode steps: guidance steps driven by a "
+        "goal cue that passed the gate; goal-visible: steps with the goal in view in the ground truth. "
+        f"{_CAPTION}\n"
+    )
+    return "\n".join(lines) + "\n" + note
 
 
 # -- figures --------------------------------------------------------------------------------------
@@ -489,6 +556,10 @@ def write_report(
         f"{scene}/{method}": {k: (list(v) if isinstance(v, tuple) else v) for k, v in row.items()}
         for (scene, method), row in summary.items()
     }
+    starts = _start_distances(config, run_dir, records)
+    diagnosis = diagnostics(records, starts)
+    out.files.append(_write(out.out_dir / "table_diagnostics.md", diagnostics_table(diagnosis, scenes)))
+    out.summary["diagnostics"] = {f"{scene}/{method}": row for (scene, method), row in diagnosis.items()}
     if iou_views > 0:
         out.summary["iou"] = _iou(config, scenes, iou_views, iou_backends or {}, out)
     if figures:
@@ -497,6 +568,16 @@ def write_report(
     out.files.append(
         _write(out.out_dir / "summary.json", json.dumps(_no_nan(out.summary), indent=1, sort_keys=True))
     )
+    return out
+
+
+def _start_distances(config: BenchmarkConfig, run_dir: Path, records: Sequence[dict]) -> dict:
+    """{(scene, episode): straight-line start-to-goal distance} of the episodes in ``records``."""
+    out = {}
+    for scene, platform in sorted({(r["scene"], r["platform"]) for r in records}):
+        for episode in run_episode_set(run_dir, scene, platform).episodes:
+            start = np.asarray(episode.start_xy_yaw[:2], dtype=np.float64)
+            out[(scene, episode.index)] = float(np.linalg.norm(_goal(config, episode) - start))
     return out
 
 

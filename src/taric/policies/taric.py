@@ -49,4 +49,5 @@ class TaricPolicy(Policy):
             failures=failures + nav.stats.failures,
             modes=Counter(nav.stats.modes),
             stale_views=nav.stats.stale_views,
+            memory_releases=nav.stats.memory_releases,
         )

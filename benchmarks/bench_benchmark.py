@@ -62,11 +62,13 @@ def main() -> None:
             records = read_results(out)
             simulated_s = sum(r["duration_s"] for r in records)
             per_minute = 60.0 * summary.ran / wall_s
+            if args.time_budget_s is None:
+                estimate = f"full protocol ({FULL_UNITS} episodes): {FULL_UNITS / per_minute:.0f} min"
+            else:  # shorter episodes than the protocol's: no estimate of it
+                estimate = f"budget {args.time_budget_s:g} s, not the protocol's: no full-protocol estimate"
             print(
                 f"workers={workers}: {summary.ran} episodes in {wall_s:.1f} s = "
-                f"{per_minute:.1f} episodes/min "
-                f"({simulated_s / wall_s:.0f}x real time); full protocol ({FULL_UNITS} episodes): "
-                f"{FULL_UNITS / per_minute:.0f} min"
+                f"{per_minute:.1f} episodes/min ({simulated_s / wall_s:.0f}x real time); {estimate}"
             )
 
 

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from taric.config import TraversabilityConfig
-from taric.geometry import PinholeCamera
+from taric.geometry import BASE_FROM_OPTICAL, PinholeCamera, pose_from_xy_yaw
 from taric.traversability import (
+    DetourGrounding,
     TraversabilityProfile,
     ground_bearing,
     sector_centers_rad,
@@ -181,3 +182,69 @@ def test_update_facing_restarts_the_history_once_the_camera_turned_past_the_limi
     profile.update_facing(np.full(10, 0.5), math.radians(30.0), limit)  # a new anchor
     profile.update_facing(np.full(10, 0.5), math.radians(35.0), limit)
     assert profile.n_updates == 2
+
+
+# -- DetourGrounding ------------------------------------------------------------------------------
+
+HFOV = math.radians(90.0)
+
+
+def facing(yaw_rad: float) -> np.ndarray:
+    """world_from_cam of a level camera at the origin looking along ``yaw_rad``."""
+    pose = pose_from_xy_yaw(0.0, 0.0, yaw_rad, 1.0)
+    pose[:3, :3] = pose[:3, :3] @ BASE_FROM_OPTICAL
+    return pose
+
+
+def test_detour_grounding_turns_to_an_out_of_view_bearing_unless_a_detour_is_latched() -> None:
+    grounding = DetourGrounding(HFOV)
+    cam = facing(0.0)
+    assert grounding.ground(math.radians(100.0), cam, lambda rel: rel) == (
+        math.radians(100.0),
+        True,
+        math.radians(100.0),
+    )
+    grounding.latch(-0.1)
+    assert grounding.side == -1.0
+    heading, turn, target = grounding.ground(math.radians(100.0), cam, lambda rel: math.radians(30.0))
+    assert (heading, turn, target) == (pytest.approx(math.radians(30.0)), False, None)
+    assert grounding.side == -1.0  # an out-of-view bearing never ends the detour
+
+
+def test_detour_grounding_failure_latches_the_bearing_side_and_turns_one_field_of_view() -> None:
+    grounding = DetourGrounding(HFOV)
+    cam = facing(math.radians(10.0))
+    assert grounding.ground(math.radians(30.0), cam, lambda rel: None, soft=True) == (None, False, None)
+    assert grounding.side is None  # a soft failure leaves the fallback to the caller
+    heading, turn, target = grounding.ground(math.radians(30.0), cam, lambda rel: None)
+    assert heading is None and turn and target == pytest.approx(math.radians(100.0))  # left side
+    assert grounding.side == 1.0
+    grounding.latch(-1.0)  # a latched side stays
+    assert grounding.side == 1.0
+
+
+def test_detour_ends_on_a_bearing_in_view_taken_as_it_is_unless_told_not_to() -> None:
+    grounding = DetourGrounding(HFOV)
+    cam = facing(0.0)
+    grounding.latch(0.2)
+    grounding.ground(0.2, cam, lambda rel: 0.3)  # snapped: the detour goes on
+    assert grounding.side == 1.0
+    grounding.ground(0.2, cam, lambda rel: rel, may_end_detour=False)
+    assert grounding.side == 1.0
+    heading, turn, _ = grounding.ground(0.2, cam, lambda rel: rel)
+    assert heading == pytest.approx(0.2) and not turn and grounding.side is None
+    grounding.latch(0.2)
+    grounding.reset()
+    assert grounding.side is None
+
+
+def test_detour_grounding_without_a_selector_uses_the_bearing_as_the_heading() -> None:
+    grounding = DetourGrounding(HFOV)
+    assert grounding.ground(0.3, facing(0.0), None) == (0.3, False, None)
+    assert grounding.ground(math.radians(120.0), facing(0.0), None)[1]  # out of view: still a turn
+
+
+@pytest.mark.parametrize("hfov", [0.0, -1.0, 2.0 * math.pi, math.nan])
+def test_detour_grounding_rejects_a_bad_field_of_view(hfov: float) -> None:
+    with pytest.raises(ValueError, match="hfov_rad"):
+        DetourGrounding(hfov)

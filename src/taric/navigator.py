@@ -40,6 +40,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
+from functools import partial
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -50,7 +51,7 @@ from taric.cues import exploration_cue, goal_cue, image_box, pixel_bearing, tile
 from taric.geometry import PinholeCamera, camera_yaw, check_pose, relative_to_camera, wrap_angle
 from taric.memory import ParticleCueMemory, cone_half_angle_rad
 from taric.memory2d import RobotCentricMemory
-from taric.traversability import TraversabilityProfile, ground_bearing, sector_centers_rad
+from taric.traversability import DetourGrounding, TraversabilityProfile, ground_bearing, sector_centers_rad
 from taric.types import Guidance, Mode, Observation, Phrases, check_scores
 
 if TYPE_CHECKING:
@@ -159,7 +160,7 @@ class TaricNavigator:
         self.phrases: Phrases | None = None
         self.stats = NavigatorStats()
         self._state: _CueState | None = None
-        self._detour_side: float | None = None
+        self._grounding = DetourGrounding(camera.hfov_rad)
         self._command_yaw_rad: float | None = None
         """World yaw of the latest guidance's command (heading, or turn target), None for stop."""
         self._skipped_last = False
@@ -175,7 +176,7 @@ class TaricNavigator:
         self.memory.reset()
         self.profile.reset()
         self._state = None
-        self._detour_side = None
+        self._grounding.reset()
         self._command_yaw_rad = None
         self._skipped_last = False
         if isinstance(instruction, Phrases):
@@ -347,8 +348,7 @@ class TaricNavigator:
         if mode == "memory" and heading is None and not turn:
             # the memory's cone is blocked in this view: a detour on the memory bearing's side,
             # which the exploration heading it falls back to does not end
-            if self._detour_side is None:
-                self._detour_side = 1.0 if relative_to_camera(bearing, state.world_from_cam) >= 0.0 else -1.0
+            self._grounding.latch(relative_to_camera(bearing, state.world_from_cam))
             mode, bearing = "exploration", state.fallback_bearing_rad
             heading, turn, target = self._ground(
                 bearing, traversable, None, state.world_from_cam, may_end_detour=False
@@ -393,25 +393,19 @@ class TaricNavigator:
         With ``cone_rad`` a failed grounding returns (None, False, None) so that the caller can
         fall back to the exploration heading; that fallback passes ``may_end_detour=False``.
         """
-        cam_yaw = camera_yaw(world_from_cam)
-        rel = relative_to_camera(bearing_rad, world_from_cam)
-        outside = abs(rel) > self.camera.hfov_rad / 2.0
-        if outside and self._detour_side is None:
-            return bearing_rad, True, bearing_rad
-        if not self.config.traversability.grounding:
-            return bearing_rad, False, None
-        grounded = ground_bearing(
-            rel, self.sector_centers_rad, traversable, cone_rad, sector_width_rad=self._sector_width_rad
+        select = None  # the "w/o grounding" ablation: the bearing is the heading
+        if self.config.traversability.grounding:
+            centers, width = self.sector_centers_rad, self._sector_width_rad
+            select = partial(
+                ground_bearing,
+                centers_rad=centers,
+                traversable=traversable,
+                cone_half_angle_rad=cone_rad,
+                sector_width_rad=width,
+            )
+        return self._grounding.ground(
+            bearing_rad, world_from_cam, select, soft=cone_rad is not None, may_end_detour=may_end_detour
         )
-        if grounded is not None:
-            if may_end_detour and not outside and grounded == rel:
-                self._detour_side = None
-            return float(wrap_angle(cam_yaw + grounded)), False, None
-        if cone_rad is not None:
-            return None, False, None
-        if self._detour_side is None:
-            self._detour_side = 1.0 if rel >= 0.0 else -1.0
-        return None, True, float(wrap_angle(cam_yaw + self._detour_side * self.camera.hfov_rad))
 
     # -- helpers -------------------------------------------------------------------------------
 

@@ -17,16 +17,19 @@ Decisions where the paper is silent:
 
 from __future__ import annotations
 
+import math
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from taric.config import TraversabilityConfig
-from taric.geometry import PinholeCamera, wrap_angle
+from taric.geometry import PinholeCamera, camera_yaw, relative_to_camera, wrap_angle
 from taric.types import check_scores
 
 __all__ = [
+    "DetourGrounding",
     "TraversabilityProfile",
     "ground_bearing",
     "sector_centers_rad",
@@ -201,6 +204,63 @@ def ground_bearing(
     order = np.lexsort((np.abs(centers), offsets))
     best = next(int(i) for i in order if candidates[i])
     return float(centers[best])
+
+
+class DetourGrounding:
+    """A world-yaw bearing to ``(heading, turn_in_place, turn_target)`` with the detour latch, the
+    grounding every method shares (decisions: ``taric.navigator`` module docstring).
+
+    A bearing outside the field of view is turned to in place, unless a detour is latched: then it
+    is grounded like any other. ``select`` None uses the bearing as the heading (no grounding);
+    else ``select(rel)`` maps a camera-relative bearing to a camera-relative
+    heading, or None when nothing qualifies (TARIC's G, a cone-restricted G, a baseline's rule).
+    When it fails, ``soft=True`` returns (None, False, None) for the caller to fall back (TARIC's
+    memory cone); otherwise a detour starts on the bearing's side (latched until it ends) and the
+    robot turns in place by one field of view that way. A detour ends when a bearing in view is
+    selected as it is, unless ``may_end_detour`` is False (the exploration fallback of a blocked
+    memory cone), and at ``reset``.
+    """
+
+    def __init__(self, hfov_rad: float) -> None:
+        if not (math.isfinite(hfov_rad) and 0.0 < hfov_rad < 2.0 * math.pi):
+            raise ValueError(f"hfov_rad must be in (0, 2 pi), actual value: {hfov_rad!r}")
+        self.hfov_rad = float(hfov_rad)
+        self.side: float | None = None
+        """+1 (left) or -1 (right) while a detour is latched, else None."""
+
+    def reset(self) -> None:
+        self.side = None
+
+    def latch(self, rel_rad: float) -> None:
+        """Start a detour on the side of a camera-relative bearing (no change if one is latched)."""
+        if self.side is None:
+            self.side = 1.0 if rel_rad >= 0.0 else -1.0
+
+    def ground(
+        self,
+        bearing_rad: float,
+        world_from_cam: NDArray[np.float64],
+        select: Callable[[float], float | None] | None,
+        *,
+        soft: bool = False,
+        may_end_detour: bool = True,
+    ) -> tuple[float | None, bool, float | None]:
+        cam_yaw = camera_yaw(world_from_cam)
+        rel = relative_to_camera(bearing_rad, world_from_cam)
+        outside = abs(rel) > self.hfov_rad / 2.0
+        if outside and self.side is None:
+            return bearing_rad, True, bearing_rad
+        if select is None:  # no grounding: the bearing is the heading
+            return bearing_rad, False, None
+        selected = select(rel)
+        if selected is not None:
+            if may_end_detour and not outside and selected == rel:
+                self.side = None
+            return float(wrap_angle(cam_yaw + selected)), False, None
+        if soft:
+            return None, False, None
+        self.latch(rel)
+        return None, True, float(wrap_angle(cam_yaw + self.side * self.hfov_rad))
 
 
 def _as_mask(traversable: ArrayLike) -> NDArray[np.bool_]:

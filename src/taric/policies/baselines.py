@@ -67,7 +67,13 @@ from taric.geometry import PinholeCamera, camera_yaw, check_pose, relative_to_ca
 from taric.navigator import NavigatorStats, PerceptionResult, is_stale_view
 from taric.perception.base import Perception
 from taric.policies.base import Policy, PolicyStats
-from taric.traversability import TraversabilityProfile, ground_bearing, sector_centers_rad, sector_index
+from taric.traversability import (
+    DetourGrounding,
+    TraversabilityProfile,
+    ground_bearing,
+    sector_centers_rad,
+    sector_index,
+)
 from taric.types import Guidance, Mode
 
 __all__ = [
@@ -127,7 +133,7 @@ class _BaselinePolicy(Policy):
         self._reset_yaw_rad = math.nan
         self._stats = NavigatorStats()
         self._cues: FrameCues | None = None
-        self._detour_side: float | None = None
+        self._grounding: DetourGrounding | None = None
         self._command_yaw_rad: float | None = None
         self._skipped_last = False
 
@@ -138,7 +144,8 @@ class _BaselinePolicy(Policy):
         if self._parse_failed:
             self._stats.failures["parse"] += 1
         self._cues = None
-        self._detour_side = None
+        if self._grounding is not None:
+            self._grounding.reset()
         self._command_yaw_rad = None
         self._skipped_last = False
         if self._profile is not None:
@@ -148,6 +155,7 @@ class _BaselinePolicy(Policy):
     def _on_camera(self, camera: PinholeCamera) -> None:
         trav = self.config.traversability
         self._hfov_rad = camera.hfov_rad
+        self._grounding = DetourGrounding(camera.hfov_rad)
         self._centers_rad = sector_centers_rad(camera.hfov_rad, trav.n_sectors)
         self._reset_yaw_rad = trav.reset_yaw_rad or camera.hfov_rad / trav.n_sectors
         self._profile = TraversabilityProfile(trav.n_sectors, trav)
@@ -270,19 +278,8 @@ class _BaselinePolicy(Policy):
         self, bearing_rad: float, traversable: NDArray[np.bool_], world_from_cam: NDArray[np.float64]
     ) -> tuple[float | None, bool, float | None]:
         """(heading, turn_in_place, turn_target) with the navigator's semantics (module docstring)."""
-        cam_yaw = camera_yaw(world_from_cam)
-        rel = relative_to_camera(bearing_rad, world_from_cam)
-        outside = abs(rel) > self._hfov_rad / 2.0
-        if outside and self._detour_side is None:
-            return bearing_rad, True, bearing_rad
-        selected = self._select(rel, traversable)
-        if selected is not None:
-            if not outside and selected == rel:
-                self._detour_side = None
-            return float(wrap_angle(cam_yaw + selected)), False, None
-        if self._detour_side is None:
-            self._detour_side = 1.0 if rel >= 0.0 else -1.0
-        return None, True, float(wrap_angle(cam_yaw + self._detour_side * self._hfov_rad))
+        assert self._grounding is not None
+        return self._grounding.ground(bearing_rad, world_from_cam, lambda rel: self._select(rel, traversable))
 
 
 def _unit(yaw_rad: float) -> NDArray[np.float64]:

@@ -477,8 +477,11 @@ def test_observe_absent_rejects_bad_input(args, match: str) -> None:
 def test_release_settings_are_validated() -> None:
     with pytest.raises(ValueError, match="release_radius_m"):
         MemoryConfig(release_radius_m=0.0)
-    with pytest.raises(ValueError, match="release_after"):
-        MemoryConfig(release_after=0)
+    for bad in (0, True, 2.0):
+        with pytest.raises(ValueError, match="release_after"):
+            MemoryConfig(release_after=bad)
+    with pytest.raises(ValueError, match="reinit_after"):
+        MemoryConfig(reinit_after=True)
 
 
 @pytest.mark.parametrize("bootstrap", ["robust", "paper"])

@@ -375,3 +375,10 @@ def test_a_blocked_memory_cone_is_not_turned_back_to_from_its_fallback() -> None
     assert not turned.turn_in_place
     assert turned.heading_rad is not None
     assert abs(wrap_angle(turned.heading_rad - (to_memory + math.radians(55.0)))) < CAMERA.hfov_rad / 2.0
+    # facing far from the belief, beyond the field of view plus the cone: the detour follows the
+    # edge of the view nearest to the memory bearing (unrestricted G) rather than exploring away
+    away = to_memory + math.radians(120.0)
+    for i in range(3):
+        far = navigator.step(make_obs(x, y, away, stamp_s=40.0 + i))
+    assert far.mode == "memory" and not far.turn_in_place
+    assert far.heading_rad == pytest.approx(float(wrap_angle(away + CENTERS[-1])))  # rightmost sector

@@ -129,7 +129,7 @@ def test_net_progress_known_values():
 def test_diagnostics_by_hand():
     def unit(method, episode, seed, termination, final_m, goal_steps, visible_steps):
         return {
-            "method": method, "scene": "wild", "episode": episode, "seed": seed,
+            "method": method, "scene": "wild", "platform": "scout_mini", "episode": episode, "seed": seed,
             "termination": termination, "final_distance_m": final_m,
             "mode_steps": {"goal": goal_steps, "exploration": 5}, "visible_steps": visible_steps,
         }  # fmt: skip
@@ -140,7 +140,7 @@ def test_diagnostics_by_hand():
         unit("taric", 1, 0, "timeout", 300.0, 0, 0),
         unit("nomad-style", 0, 0, "takeover", 500.0, 1, 4),
     ]
-    starts = {("wild", 0): 1000.0, ("wild", 1): 600.0}
+    starts = {("wild", "scout_mini", 0): 1000.0, ("wild", "scout_mini", 1): 600.0}
     rows = diagnostics(records, starts)
     taric = rows[("wild", "taric")]
     assert taric["units"] == 3
@@ -150,6 +150,10 @@ def test_diagnostics_by_hand():
     assert taric["median_progress"] == pytest.approx(0.5)  # progress 0.998, 0.1, 0.5
     assert (taric["goal_steps"], taric["visible_steps"]) == (230, 25)
     assert rows[("wild", "nomad-style")]["takeover"] == 1.0
+    with pytest.raises(ValueError, match="unknown termination 'lost'"):
+        diagnostics([dict(records[0], termination="lost")], starts)
+    unknown_end = dict(records[2], final_distance_m=None)  # a non-finite distance is written as null
+    assert diagnostics([unknown_end], starts)[("wild", "taric")]["timeout"] == 1.0
     table = diagnostics_table(rows, ["wild"])
     assert "| wild | TARIC (ours) | 3 | 33 % | 0 % | 33 % | 33 % | +0.50 | 230 | 25 |" in table
     assert "Our simulator, not the paper's numbers." in table

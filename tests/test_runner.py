@@ -135,6 +135,18 @@ def test_malformed_line_in_the_middle_is_an_error(config, reference, tmp_path):
         run_benchmark(config, run, workers=1, progress=False)
 
 
+def test_a_line_without_a_field_names_the_missing_field(config, reference, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(reference, run)
+    rows = (run / RESULTS_FILE).read_text().splitlines()
+    old = json.loads(rows[1])
+    del old["memory_releases"]  # as written by a taric before that field
+    rows[1] = json.dumps(old)
+    (run / RESULTS_FILE).write_text("\n".join(rows) + "\n")
+    with pytest.raises(ValueError, match=r"line 2: malformed \(not a result record: no memory_releases\)"):
+        run_benchmark(config, run, workers=1, progress=False)
+
+
 def test_resume_with_other_settings_is_refused_but_more_work_is_added(config, reference, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(reference, run)

@@ -190,7 +190,9 @@ class MemoryConfig:
     step between them the belief is dropped and guidance returns to exploration (the next visible
     cues bootstrap a new one). Why: a belief triangulated on a distractor sits where no goal is,
     and the literal readout steers into it for ever: the robot circles the point until the budget
-    ends. At 8 m a 2-4 m goal spans 80-160 px, which no gate misses twice. None disables."""
+    ends. At 8 m a 2-4 m goal spans 80-160 px, which no gate misses twice in view; but there is no
+    line-of-sight test, so a real goal hidden behind an obstacle within 8 m is released too (and
+    bootstraps again once seen). None disables."""
     release_after: int = 2
     """Robust preset: steps that looked at the belief and saw no goal before it is dropped."""
     theta_min_rad: float = math.radians(15.0)
@@ -225,7 +227,9 @@ class MemoryConfig:
             f"ess_fraction must be in (0, 1], actual value: {self.ess_fraction}",
         )
         _require(
-            isinstance(self.reinit_after, int) and self.reinit_after >= 0,
+            isinstance(self.reinit_after, int)
+            and not isinstance(self.reinit_after, bool)
+            and self.reinit_after >= 0,
             f"reinit_after must be an int >= 0, actual value: {self.reinit_after!r}",
         )
         _require(
@@ -233,7 +237,9 @@ class MemoryConfig:
             f"release_radius_m must be None or > 0, actual value: {self.release_radius_m}",
         )
         _require(
-            isinstance(self.release_after, int) and self.release_after >= 1,
+            isinstance(self.release_after, int)
+            and not isinstance(self.release_after, bool)
+            and self.release_after >= 1,
             f"release_after must be an int >= 1, actual value: {self.release_after!r}",
         )
         _require(

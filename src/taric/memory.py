@@ -87,7 +87,9 @@ What it does:
    on a distractor is explained by every view of that distractor, so step 6 never replaces it,
    and the readout steers into the point for ever once the distractor no longer passes the gate
    up close (in the benchmark, 25 of 60 Wild units ended stuck circling such a point). Steps that
-   did not look at the belief are neutral.
+   did not look at the belief are neutral. Limitation: there is no line-of-sight test (the
+   navigator has no depth), so a real goal hidden within 8 m behind a wall or trees is released
+   too; it bootstraps again once it is seen.
 
 Measured (M = 200, 640x480, 90 deg hfov; final position error, worst bearing error seen from
 the last camera, and err^2 / c with c the reported uncertainty), tests/test_memory.py:

@@ -17,9 +17,12 @@ Decisions where the paper is silent (documented in the README):
   sector nearest to it, so the robot follows the obstacle's edge. The detour ends when a
   bearing in view is traversable as it is, or at ``reset``. A memory bearing whose cone is
   blocked in view starts a detour too (on its side), and the exploration heading it falls back
-  to does not end it: only the memory bearing itself, in view and traversable, does. Without
-  this the robot turned to the out-of-view memory bearing, found it blocked, turned back to the
-  exploration heading, and again, every 2.8 s, without ever driving (seen in the benchmark).
+  to does not end it: only the memory bearing itself, in view and traversable, does. While the
+  detour lasts an out-of-view memory bearing is grounded by the unrestricted G (its cone reaches no
+  sector in view), so the robot follows the obstacle's edge towards the belief instead of
+  exploring away from it. Without this the robot turned to the out-of-view memory bearing, found
+  it blocked, turned back to the exploration heading, and again, every 2.8 s, without ever
+  driving (seen in the benchmark).
 * **Grounding frame.** Sector evidence is camera-relative at capture time, so bearings are
   grounded relative to the capture camera's yaw, also when ``guide`` runs at a later pose.
 * **Stale views.** A frame without a visible goal captured facing more than
@@ -393,6 +396,14 @@ class TaricNavigator:
         With ``cone_rad`` a failed grounding returns (None, False, None) so that the caller can
         fall back to the exploration heading; that fallback passes ``may_end_detour=False``.
         """
+        if (
+            cone_rad is not None
+            and self._grounding.side is not None
+            and abs(relative_to_camera(bearing_rad, world_from_cam)) > self.camera.hfov_rad / 2.0
+        ):
+            # during a detour an out-of-view memory bearing is followed along the obstacle's edge by
+            # the unrestricted G: its cone reaches no sector in view, and the latch stops the turn
+            cone_rad = None
         select = None  # the "w/o grounding" ablation: the bearing is the heading
         if self.config.traversability.grounding:
             centers, width = self.sector_centers_rad, self._sector_width_rad

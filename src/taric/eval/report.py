@@ -267,20 +267,27 @@ def net_progress(start_distance_m: float, final_distance_m: float) -> float:
 
 def diagnostics(records: Iterable[dict], start_distance_m: Mapping[tuple[str, int], float]) -> dict:
     """``{(scene, method): {"units", <termination share>..., "median_progress", "goal_steps",
-    "visible_steps"}}`` pooled over seeds and episodes; ``start_distance_m[(scene, episode)]`` is the
-    straight-line start-to-goal distance of each episode."""
+    "visible_steps"}}`` pooled over seeds and episodes; ``start_distance_m[(scene, platform,
+    episode)]`` is the straight-line start-to-goal distance of each episode. Raises ValueError for
+    a termination not in ``TERMINATIONS``."""
     groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
     for record in records:
+        if record["termination"] not in TERMINATIONS:
+            raise ValueError(
+                f"unknown termination {record['termination']!r} (expected one of {TERMINATIONS})"
+            )
         groups[(record["scene"], record["method"])].append(record)
     out = {}
     for key, group in sorted(groups.items()):
         row: dict = {"units": len(group)}
         for name in TERMINATIONS:
             row[name] = sum(r["termination"] == name for r in group) / len(group)
-        progress = [
-            net_progress(start_distance_m[(r["scene"], r["episode"])], r["final_distance_m"]) for r in group
+        progress = [  # a non-finite final distance is written as null: no progress to report
+            net_progress(start_distance_m[(r["scene"], r["platform"], r["episode"])], r["final_distance_m"])
+            for r in group
+            if r["final_distance_m"] is not None
         ]
-        row["median_progress"] = float(np.median(progress))
+        row["median_progress"] = float(np.median(progress)) if progress else math.nan
         row["goal_steps"] = int(sum(r["mode_steps"].get("goal", 0) for r in group))
         row["visible_steps"] = int(sum(r["visible_steps"] for r in group))
         out[key] = row
@@ -572,12 +579,12 @@ def write_report(
 
 
 def _start_distances(config: BenchmarkConfig, run_dir: Path, records: Sequence[dict]) -> dict:
-    """{(scene, episode): straight-line start-to-goal distance} of the episodes in ``records``."""
+    """{(scene, platform, episode): straight-line start-to-goal distance} of the episodes in ``records``."""
     out = {}
     for scene, platform in sorted({(r["scene"], r["platform"]) for r in records}):
         for episode in run_episode_set(run_dir, scene, platform).episodes:
             start = np.asarray(episode.start_xy_yaw[:2], dtype=np.float64)
-            out[(scene, episode.index)] = float(np.linalg.norm(_goal(config, episode) - start))
+            out[(scene, platform, episode.index)] = float(np.linalg.norm(_goal(config, episode) - start))
     return out
 
 

@@ -569,8 +569,11 @@ def _read_lines(
     for number, raw in enumerate(complete, 1):
         try:
             record = json.loads(raw)
-            if not isinstance(record, dict) or (check and not set(RECORD_FIELDS) <= record.keys()):
+            if not isinstance(record, dict):
                 raise ValueError("not a result record")
+            missing = [name for name in RECORD_FIELDS if name not in record] if check else []
+            if missing:  # e.g. a run folder written by an older taric
+                raise ValueError(f"not a result record: no {', '.join(missing)}")
         except ValueError as error:
             if number == len(complete) and not tail:  # the last line: torn by a crash mid-line
                 tail = raw + b"\n"

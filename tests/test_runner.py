@@ -240,6 +240,14 @@ def test_re_simulation_reproduces_the_record(config, reference):
         if (r["method"], r["episode"], r["seed"]) == ("taric-no-grounding", 1, 1)
     ]
     assert record == stored[0]
+    # the policy's counters reach the record (a baseline has no memory to release: 0)
+    from types import SimpleNamespace
+
+    from taric.navigator import NavigatorStats
+
+    counted = SimpleNamespace(stats=NavigatorStats(memory_releases=3))
+    assert episode_record(result, world, method="taric", seed=1, policy=counted)["memory_releases"] == 3
+    assert record["memory_releases"] == 0
 
 
 def test_bad_configs_name_the_value(config):

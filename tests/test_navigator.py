@@ -382,3 +382,22 @@ def test_a_blocked_memory_cone_is_not_turned_back_to_from_its_fallback() -> None
         far = navigator.step(make_obs(x, y, away, stamp_s=40.0 + i))
     assert far.mode == "memory" and not far.turn_in_place
     assert far.heading_rad == pytest.approx(float(wrap_angle(away + CENTERS[-1])))  # rightmost sector
+
+
+def test_stale_view_filter_skips_turned_frames_never_twice_in_a_row() -> None:
+    from taric.navigator import StaleViewFilter
+
+    views = StaleViewFilter(math.radians(45.0))
+    turned = make_obs(0.0, 0.0, math.radians(90.0)).world_from_cam
+    assert not views.skip(turned, visible=False, has_state=True)  # no command yet
+    views.commanded(0.0, False, None)  # drive east
+    assert not views.skip(turned, visible=False, has_state=False)  # nothing to keep yet
+    assert not views.skip(turned, visible=True, has_state=True)  # a visible goal is never stale
+    assert views.skip(turned, visible=False, has_state=True)
+    assert not views.skip(turned, visible=False, has_state=True)  # never two in a row
+    assert views.skip(turned, visible=False, has_state=True)
+    views.commanded(None, True, math.radians(80.0))  # a turn: its target is the command
+    assert not views.skip(turned, visible=False, has_state=True)
+    views.reset()
+    assert views.command_yaw_rad is None
+    assert not StaleViewFilter(None).skip(turned, visible=False, has_state=True)

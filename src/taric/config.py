@@ -30,6 +30,15 @@ def _require(condition: bool, message: str) -> None:
         raise ValueError(message)
 
 
+def _require_count(config: object, name: str, minimum: int) -> None:
+    """ValueError unless the field is an int (not a bool) >= ``minimum``."""
+    value = getattr(config, name)
+    _require(
+        isinstance(value, int) and not isinstance(value, bool) and value >= minimum,
+        f"{name} must be an int >= {minimum}, actual value: {value!r}",
+    )
+
+
 def _check_grid(name: str, grid: tuple[int, int]) -> None:
     _require(
         len(grid) == 2 and all(isinstance(n, int) and n >= 1 for n in grid),
@@ -120,17 +129,11 @@ class TraversabilityConfig:
     """Ablation "w/o Trav. Grounding" when False: semantic bearings are used directly as headings."""
 
     def __post_init__(self) -> None:
-        _require(
-            isinstance(self.n_sectors, int) and self.n_sectors >= 1,
-            f"n_sectors must be a positive int, actual value: {self.n_sectors!r}",
-        )
+        _require_count(self, "n_sectors", 1)
         _require(0.0 < self.beta <= 1.0, f"beta must be in (0, 1], actual value: {self.beta}")
         _require(self.lam >= 0.0, f"lam must be >= 0, actual value: {self.lam}")
         _require(0.0 <= self.tau_trav <= 1.0, f"tau_trav must be in [0, 1], actual value: {self.tau_trav}")
-        _require(
-            isinstance(self.std_window, int) and self.std_window >= 1,
-            f"std_window must be a positive int, actual value: {self.std_window!r}",
-        )
+        _require_count(self, "std_window", 1)
         _require(
             self.reset_yaw_rad is None or self.reset_yaw_rad > 0,
             f"reset_yaw_rad must be None or > 0, actual value: {self.reset_yaw_rad}",
@@ -208,10 +211,7 @@ class MemoryConfig:
             self.bootstrap in ("robust", "paper"),
             f"bootstrap must be 'robust' or 'paper', actual value: {self.bootstrap!r}",
         )
-        _require(
-            isinstance(self.n_particles, int) and self.n_particles >= 2,
-            f"n_particles must be an int >= 2, actual value: {self.n_particles!r}",
-        )
+        _require_count(self, "n_particles", 2)
         for name in ("sigma_proc_m", "min_baseline_m", "min_parallax_rad"):
             value = getattr(self, name)
             _require(value >= 0.0, f"{name} must be >= 0, actual value: {value}")
@@ -226,22 +226,12 @@ class MemoryConfig:
             0.0 < self.ess_fraction <= 1.0,
             f"ess_fraction must be in (0, 1], actual value: {self.ess_fraction}",
         )
-        _require(
-            isinstance(self.reinit_after, int)
-            and not isinstance(self.reinit_after, bool)
-            and self.reinit_after >= 0,
-            f"reinit_after must be an int >= 0, actual value: {self.reinit_after!r}",
-        )
+        _require_count(self, "reinit_after", 0)
         _require(
             self.release_radius_m is None or self.release_radius_m > 0.0,
             f"release_radius_m must be None or > 0, actual value: {self.release_radius_m}",
         )
-        _require(
-            isinstance(self.release_after, int)
-            and not isinstance(self.release_after, bool)
-            and self.release_after >= 1,
-            f"release_after must be an int >= 1, actual value: {self.release_after!r}",
-        )
+        _require_count(self, "release_after", 1)
         _require(
             self.reinit_gate_sigmas > 0.0,
             f"reinit_gate_sigmas must be > 0, actual value: {self.reinit_gate_sigmas}",

@@ -60,7 +60,7 @@ from taric.types import Guidance, Mode, Observation, Phrases, check_scores
 if TYPE_CHECKING:
     from taric.perception.base import Perception
 
-__all__ = ["NavigatorStats", "PerceptionResult", "TaricNavigator", "is_stale_view"]
+__all__ = ["NavigatorStats", "PerceptionResult", "StaleViewFilter", "TaricNavigator", "is_stale_view"]
 
 
 @dataclass(kw_only=True)
@@ -96,6 +96,39 @@ def is_stale_view(
     if limit_rad is None or command_yaw_rad is None:
         return False
     return abs(float(wrap_angle(camera_yaw(world_from_cam) - command_yaw_rad))) > limit_rad
+
+
+class StaleViewFilter:
+    """The stale-view rule of every method (module docstring): remembers the last command and
+    whether the previous frame was skipped, and says which frames to skip."""
+
+    def __init__(self, limit_rad: float | None) -> None:
+        self.limit_rad = limit_rad
+        self.command_yaw_rad: float | None = None
+        """World yaw of the latest guidance's command (heading, or turn target), None for stop."""
+        self._skipped_last = False
+
+    def reset(self) -> None:
+        self.command_yaw_rad = None
+        self._skipped_last = False
+
+    def skip(self, world_from_cam: NDArray[np.float64], visible: bool, has_state: bool) -> bool:
+        """Whether to skip this frame: no visible goal, a guidance state to keep (``has_state``),
+        the previous frame not skipped, and captured facing too far from the last command."""
+        stale = (
+            not visible
+            and has_state
+            and not self._skipped_last
+            and is_stale_view(world_from_cam, self.command_yaw_rad, self.limit_rad)
+        )
+        self._skipped_last = stale
+        return stale
+
+    def commanded(
+        self, heading_rad: float | None, turn_in_place: bool, turn_target_rad: float | None
+    ) -> None:
+        """Record the command of a guidance just issued."""
+        self.command_yaw_rad = turn_target_rad if turn_in_place else heading_rad
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -164,9 +197,7 @@ class TaricNavigator:
         self.stats = NavigatorStats()
         self._state: _CueState | None = None
         self._grounding = DetourGrounding(camera.hfov_rad)
-        self._command_yaw_rad: float | None = None
-        """World yaw of the latest guidance's command (heading, or turn target), None for stop."""
-        self._skipped_last = False
+        self._stale_views = StaleViewFilter(config.cues.stale_view_rad)
 
     # -- episode -------------------------------------------------------------------------------
 
@@ -180,8 +211,7 @@ class TaricNavigator:
         self.profile.reset()
         self._state = None
         self._grounding.reset()
-        self._command_yaw_rad = None
-        self._skipped_last = False
+        self._stale_views.reset()
         if isinstance(instruction, Phrases):
             self.phrases = instruction
             return instruction
@@ -281,14 +311,8 @@ class TaricNavigator:
             # negative evidence: the model looked where the belief is and saw no goal
             self.stats.memory_releases += int(self.memory.observe_absent(world_from_cam, result.region))
 
-        stale = (
-            not visible
-            and not self._skipped_last
-            and self._state is not None
-            and is_stale_view(world_from_cam, self._command_yaw_rad, cues.stale_view_rad)
-        )
-        self._skipped_last = stale
-        if stale:  # the robot keeps executing its command (module docstring)
+        if self._stale_views.skip(world_from_cam, visible, self._state is not None):
+            # the robot keeps executing its command (module docstring)
             self.stats.stale_views += 1
             guidance = self.guide(obs.world_from_base)
             self.stats.modes[guidance.mode] += 1
@@ -356,7 +380,7 @@ class TaricNavigator:
             heading, turn, target = self._ground(
                 bearing, traversable, None, state.world_from_cam, may_end_detour=False
             )
-        self._command_yaw_rad = target if turn else heading
+        self._stale_views.commanded(heading, turn, target)
         return Guidance(
             stamp_s=state.stamp_s,
             visible=state.visible,

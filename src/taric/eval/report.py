@@ -265,7 +265,7 @@ def net_progress(start_distance_m: float, final_distance_m: float) -> float:
     return 1.0 - float(final_distance_m) / float(start_distance_m)
 
 
-def diagnostics(records: Iterable[dict], start_distance_m: Mapping[tuple[str, int], float]) -> dict:
+def diagnostics(records: Iterable[dict], start_distance_m: Mapping[tuple[str, str, int], float]) -> dict:
     """``{(scene, method): {"units", <termination share>..., "median_progress", "goal_steps",
     "visible_steps"}}`` pooled over seeds and episodes; ``start_distance_m[(scene, platform,
     episode)]`` is the straight-line start-to-goal distance of each episode. Raises ValueError for

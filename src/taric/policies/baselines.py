@@ -64,7 +64,7 @@ from numpy.typing import NDArray
 from taric.config import TaricConfig
 from taric.cues import exploration_cue, goal_cue, pixel_bearing
 from taric.geometry import PinholeCamera, camera_yaw, check_pose, relative_to_camera, wrap_angle, yaw_of
-from taric.navigator import NavigatorStats, PerceptionResult, is_stale_view
+from taric.navigator import NavigatorStats, PerceptionResult, StaleViewFilter
 from taric.perception.base import Perception
 from taric.policies.base import Policy, PolicyStats
 from taric.traversability import (
@@ -134,8 +134,7 @@ class _BaselinePolicy(Policy):
         self._stats = NavigatorStats()
         self._cues: FrameCues | None = None
         self._grounding: DetourGrounding | None = None
-        self._command_yaw_rad: float | None = None
-        self._skipped_last = False
+        self._stale_views = StaleViewFilter(config.cues.stale_view_rad)
 
     # -- hooks of Policy ----------------------------------------------------------------------
 
@@ -146,8 +145,7 @@ class _BaselinePolicy(Policy):
         self._cues = None
         if self._grounding is not None:
             self._grounding.reset()
-        self._command_yaw_rad = None
-        self._skipped_last = False
+        self._stale_views.reset()
         if self._profile is not None:
             self._profile.reset()
         self._clear()
@@ -168,14 +166,8 @@ class _BaselinePolicy(Policy):
         cues = self.read_cues(result)
         self._stats.steps += 1
         self._stats.failures.update(result.failures)
-        stale = (
-            not cues.visible
-            and not self._skipped_last
-            and self._cues is not None
-            and is_stale_view(cues.world_from_cam, self._command_yaw_rad, self.config.cues.stale_view_rad)
-        )
-        self._skipped_last = stale
-        if stale:  # as TaricNavigator: the robot keeps executing its command
+        if self._stale_views.skip(cues.world_from_cam, cues.visible, self._cues is not None):
+            # as TaricNavigator: the robot keeps executing its command
             self._stats.stale_views += 1
             guidance = self.guide(result.obs.world_from_base)
             self._stats.modes[guidance.mode] += 1
@@ -199,7 +191,7 @@ class _BaselinePolicy(Policy):
         mode, bearing = self._bearing(cues)
         traversable = self._profile.traversable_mask()
         heading, turn, target = self._ground(bearing, traversable, cues.world_from_cam)
-        self._command_yaw_rad = target if turn else heading
+        self._stale_views.commanded(heading, turn, target)
         return Guidance(
             stamp_s=cues.stamp_s,
             visible=cues.visible,

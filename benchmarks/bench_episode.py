@@ -64,8 +64,14 @@ def main() -> None:
         )
         render_s[0] = 0.0
         start = time.perf_counter()
-        result = run_episode(
-            world, episode, navigator, rng_for(0, episode.index, "episode"), config, renderer
+        result = run_episode(  # without colour, as the benchmark runs SimPerception
+            world,
+            episode,
+            navigator,
+            rng_for(0, episode.index, "episode"),
+            config,
+            renderer,
+            render_rgb=False,
         )
         walls.append(time.perf_counter() - start)
         renders.append(render_s[0])

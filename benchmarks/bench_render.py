@@ -10,7 +10,8 @@ renders after a warm-up (which includes the numba compilation, or loading it fro
 
 ``--scenes`` times the real scenes instead (``load_scene("wild", 0)`` and ``"suburban"``), as the
 simulator sees them: 12 level poses 0.8 m above bare, open cells (no column, no object, not water),
-random yaw, range 1200 m. The machine is usually shared: compare before and after in one quiet
+random yaw, range 1200 m; at 640 x 480 also without the colour image (``rgb=False``, as the benchmark
+renders for ``SimPerception``). The machine is usually shared: compare before and after in one quiet
 moment, and repeat.
 """
 
@@ -105,14 +106,14 @@ def scene_poses(world: World, rng: np.random.Generator, count: int) -> list[np.n
     return out
 
 
-def median_fps(renderer: Renderer, pose_list: list[np.ndarray], frames: int) -> float:
+def median_fps(renderer: Renderer, pose_list: list[np.ndarray], frames: int, *, rgb: bool = True) -> float:
     for pose in pose_list:
-        renderer.render(pose)  # warm-up (JIT) and caches
+        renderer.render(pose, rgb=rgb)  # warm-up (JIT) and caches
     samples = []
     for i in range(frames):
         pose = pose_list[i % len(pose_list)]
         start = time.perf_counter()
-        renderer.render(pose)
+        renderer.render(pose, rgb=rgb)
         samples.append(time.perf_counter() - start)
     return 1.0 / statistics.median(samples)
 
@@ -132,11 +133,14 @@ def main() -> None:
         for name in ("wild", "suburban"):
             world = load_scene(name, 0)
             pose_list = scene_poses(world, rng, 12)
-            for width, height in ((160, 120), (640, 480)):
+            for width, height, rgb in ((160, 120, True), (640, 480, True), (640, 480, False)):
                 camera = PinholeCamera.from_hfov(width, height, math.radians(90.0))
-                fps = median_fps(Renderer(world, camera, max_range_m=1200.0), pose_list, args.frames)
+                renderer = Renderer(world, camera, max_range_m=1200.0)
+                fps = median_fps(renderer, pose_list, args.frames, rgb=rgb)
+                what = "" if rgb else " depth + labels only (rgb=False),"
                 print(
-                    f"{name} {width}x{height}, range 1200 m: {fps:7.1f} fps (median of {args.frames} frames)"
+                    f"{name} {width}x{height},{what} range 1200 m: {fps:7.1f} fps "
+                    f"(median of {args.frames} frames)"
                 )
         return
     start = time.perf_counter()

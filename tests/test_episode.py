@@ -131,8 +131,10 @@ def result_digest(result) -> str:
     return digest.hexdigest()
 
 
-def test_episode_results_are_pinned(world) -> None:
-    """A short TARIC episode with drift and jitter, bit for bit: speed work must not change results.
+@pytest.mark.parametrize("render_rgb", [True, False])
+def test_episode_results_are_pinned(world, render_rgb) -> None:
+    """A short TARIC episode with drift and jitter, bit for bit: speed work must not change results
+    (nor does skipping the colour image, which SimPerception does not read).
 
     The digest was computed before the hot path was optimised (render, robot, visibility, sim
     perception, navigator); a change of any draw, its order, or of the arithmetic changes it. If a
@@ -153,7 +155,7 @@ def test_episode_results_are_pinned(world) -> None:
         np.random.default_rng(4),
     )
     episode = episode_in(world, start=(150.0, 75.0, 0.5))
-    result = run_episode(world, episode, navigator, np.random.default_rng(5), config)
+    result = run_episode(world, episode, navigator, np.random.default_rng(5), config, render_rgb=render_rgb)
     assert (result.termination, len(result.steps), result.perception_updates) == ("success", 150, 51)
     assert {s.mode for s in result.steps} == {"none", "exploration", "memory", "goal"}
     assert sum(s.visible for s in result.steps) == 126
@@ -173,6 +175,20 @@ def test_results_are_applied_with_their_capture_pose(world) -> None:
     np.testing.assert_allclose(source.updates, stamps[: len(source.updates)], atol=1e-9)
     x_at_capture = [pose[0, 3] for _, pose in source.captures]
     assert x_at_capture[2] > x_at_capture[1]  # the robot moved between captures (after the first result)
+
+
+def test_without_colour_the_observation_is_black_and_the_frame_has_no_rgb(world) -> None:
+    source = Scripted(heading_rad=0.0)
+    seen = []
+    source.perceive = lambda obs: seen.append(obs) or obs
+    config = dataclasses.replace(SMALL, time_budget_s=6.0)
+    run_episode(world, episode_in(world), source, np.random.default_rng(0), config, render_rgb=False)
+    assert seen
+    for obs in seen:
+        assert obs.rgb.shape == (120, 160, 3) and not obs.rgb.any() and not obs.rgb.flags.writeable
+        assert obs.extras["frame"].rgb is None and (obs.extras["frame"].terrain != 255).any()
+    with pytest.raises(TypeError, match="render_rgb must be a bool"):
+        run_episode(world, episode_in(world), source, np.random.default_rng(0), config, render_rgb=None)
 
 
 def test_takeover_ends_the_episode(world) -> None:

@@ -39,3 +39,11 @@ def test_default_score_pyramid_asks_once_and_splits_levels() -> None:
 def test_perception_is_abstract() -> None:
     with pytest.raises(TypeError):
         Perception()  # type: ignore[abstract]
+
+
+def test_backends_say_whether_they_read_the_colour_image() -> None:
+    from taric.perception.vlm import VLMPerception
+    from taric.sim.perception import SimPerception
+
+    assert Perception.reads_rgb is True and VLMPerception.reads_rgb is True  # a VLM sees the image
+    assert SimPerception.reads_rgb is False  # reads obs.extras["frame"] labels only

@@ -509,3 +509,14 @@ def test_labels_are_pinned_on_both_scenes(scene: World) -> None:
     assert np.isfinite(far).any() and far[np.isfinite(far)].max() > 300.0
     outside = seen["outside"]
     assert ((outside.terrain != SKY) & (outside.depth_m > 25.0)).any()
+
+
+def test_a_render_without_colour_has_the_same_depth_and_labels(scene: World) -> None:
+    renderer = Renderer(scene, CAMERA, max_range_m=1200.0, threads=1)
+    for pose in scene_poses(scene).values():
+        colour, plain = renderer.render(pose), renderer.render(pose, rgb=False)
+        assert colour.rgb is not None and plain.rgb is None
+        for name in ("depth_m", "terrain", "object_id"):
+            assert np.array_equal(getattr(colour, name), getattr(plain, name))
+    with pytest.raises(TypeError, match="rgb must be a bool"):
+        renderer.render(level_camera_pose(10.0, 10.0, 0.0, 1.0), rgb=1)

@@ -219,9 +219,35 @@ def test_methods_see_the_same_frames_at_the_same_times(config, reference):
     assert len(a) >= 3
     for b in seen.values():
         assert [r.obs.stamp_s for r in b] == [r.obs.stamp_s for r in a]  # one capture schedule
-        np.testing.assert_array_equal(b[0].obs.rgb, a[0].obs.rgb)  # same start, same first frame
+        for name in ("depth_m", "terrain", "object_id"):  # same start, same first frame
+            np.testing.assert_array_equal(
+                getattr(b[0].obs.extras["frame"], name), getattr(a[0].obs.extras["frame"], name)
+            )
         np.testing.assert_array_equal(b[0].obs.world_from_cam, a[0].obs.world_from_cam)
         np.testing.assert_array_equal(b[0].sector_scores, a[0].sector_scores)  # same perception draws
+
+
+def test_colour_is_rendered_only_for_a_perception_that_reads_it(config, reference):
+    from types import SimpleNamespace
+
+    episode = run_episode_set(reference, "wild", "scout_mini").episodes[0]
+    unit = prepare_unit(Task(config, "taric", 0, episode))
+    assert unit.perception.reads_rgb is False  # SimPerception reads the frame's labels
+
+    def first_frame(unit):
+        frames = []
+        unit.run(on_update=lambda result, _g: frames.append(result.obs))
+        return frames[0]
+
+    plain = first_frame(unit)
+    assert plain.extras["frame"].rgb is None and not plain.rgb.any()
+    # the policy still scores with the SimPerception it holds; only the render follows the flag
+    colour = first_frame(
+        replace(prepare_unit(Task(config, "taric", 0, episode)), perception=SimpleNamespace(reads_rgb=True))
+    )
+    assert colour.extras["frame"].rgb is not None and colour.rgb.any()
+    np.testing.assert_array_equal(colour.rgb, colour.extras["frame"].rgb)
+    np.testing.assert_array_equal(colour.extras["frame"].terrain, plain.extras["frame"].terrain)
 
 
 def test_re_simulation_reproduces_the_record(config, reference):

@@ -346,6 +346,7 @@ class PreparedUnit:
             self.episode_config,
             self.renderer,
             on_update=on_update,
+            render_rgb=bool(getattr(self.perception, "reads_rgb", True)),
         )
 
 

@@ -26,6 +26,10 @@ __all__ = ["Observation", "Perception", "Phrases"]
 class Perception(ABC):
     """A model that decomposes instructions and scores image tiles and heading sectors."""
 
+    reads_rgb: bool = True
+    """Whether scoring reads ``obs.rgb``; a simulator may skip rendering colour for a backend that
+    does not (``SimPerception`` reads the frame's labels in ``obs.extras``)."""
+
     @abstractmethod
     def parse_instruction(self, instruction: str) -> Phrases:
         """Split the instruction x into the goal phrase x_g and the exploration phrase x_e."""

@@ -218,12 +218,21 @@ def run_episode(
     config: EpisodeConfig | None = None,
     renderer: Renderer | None = None,
     on_update: Callable[[object, Guidance], None] | None = None,
+    *,
+    render_rgb: bool = True,
 ) -> EpisodeResult:
     """Drive one episode; ``rng`` drives the robot's drift and the perception jitter only.
 
     ``on_update(result, guidance)`` is called after each perception result is integrated (for
     visualisation); it must not change the navigator.
+
+    ``render_rgb=False`` skips the colour image, for a perception that reads only the frame's depth
+    and labels (``SimPerception``; ``taric.eval`` asks its ``reads_rgb``): each observation's ``rgb``
+    is then a read-only black image, ``extras["frame"].rgb`` is None, and the episode is otherwise
+    identical (a colour render costs ~1.6x a label render at 640 x 480).
     """
+    if not isinstance(render_rgb, bool):
+        raise TypeError(f"render_rgb must be a bool, actual type: {type(render_rgb).__name__}")
     config = config or EpisodeConfig()
     camera = config.camera()
     renderer = renderer or Renderer(world, camera, max_range_m=config.max_range_m)
@@ -257,7 +266,7 @@ def run_episode(
         if t_s >= next_capture_s - 1e-9 and pending is None:
             pending = (
                 t_s + config.perception_latency_s,
-                navigator.perceive(_observe(robot, renderer, camera, config, t_s)),
+                navigator.perceive(_observe(robot, renderer, camera, config, t_s, render_rgb)),
             )
             jitter = jitter_rng.uniform(-config.perception_jitter_s, config.perception_jitter_s)
             next_capture_s = t_s + config.perception_period_s + jitter
@@ -385,15 +394,25 @@ def _record(
     )
 
 
+def _black(height: int, width: int) -> NDArray[np.uint8]:
+    """A read-only black (height, width, 3) image that costs no memory (a broadcast view)."""
+    return np.broadcast_to(np.zeros((1, 1, 3), dtype=np.uint8), (height, width, 3))
+
+
 def _observe(
-    robot: Robot, renderer: Renderer, camera: PinholeCamera, config: EpisodeConfig, t_s: float
+    robot: Robot,
+    renderer: Renderer,
+    camera: PinholeCamera,
+    config: EpisodeConfig,
+    t_s: float,
+    render_rgb: bool = True,
 ) -> Observation:
     """The frame at the true camera pose, with the odometry poses the robot's software knows."""
     true_cam = camera_from_base_pose(robot.world_from_base, config.camera_height_m)
-    frame = renderer.render(true_cam)
+    frame = renderer.render(true_cam, rgb=render_rgb)
     odom_base = robot.odom_from_base
     return Observation(
-        rgb=frame.rgb,
+        rgb=frame.rgb if frame.rgb is not None else _black(camera.height, camera.width),
         stamp_s=t_s,
         camera=camera,
         world_from_cam=camera_from_base_pose(odom_base, config.camera_height_m),

@@ -364,6 +364,9 @@ class SimPerception(Perception):
     frame's arrays in place between calls and the scores are of the old content.
     """
 
+    reads_rgb = False
+    """Scores come from the frame's depth and labels only (``Perception.reads_rgb``)."""
+
     def __init__(
         self, world: World, rng: np.random.Generator, config: SimPerceptionConfig | None = None
     ) -> None:

@@ -2,6 +2,7 @@
 
 import argparse
 import json
+import re
 import shlex
 import shutil
 from dataclasses import replace
@@ -106,10 +107,53 @@ def test_interrupted_run_resumes_to_the_same_lines(config, reference, tmp_path, 
     monkeypatch.setattr(ResultStore, "append", original)
     assert len(lines(tmp_path)) == 3
     summary = run_benchmark(config, tmp_path, workers=1, progress=False)
-    assert (summary.already_done, summary.ran) == (3, 5)
+    assert (summary.already_done, summary.ran, summary.checked) == (3, 5, 2)  # one unit per method
     assert lines(tmp_path) == lines(reference)
     again = run_benchmark(config, tmp_path, workers=1, progress=False)
     assert again.ran == 0 and lines(tmp_path) == lines(reference)
+
+
+def first_lines(reference, run, n: int) -> list[str]:
+    """``run``: a copy of ``reference`` that holds its first ``n`` result lines only."""
+    shutil.copytree(reference, run)
+    kept = (run / RESULTS_FILE).read_text().splitlines()[:n]
+    (run / RESULTS_FILE).write_text("".join(line + "\n" for line in kept))
+    return kept
+
+
+def test_a_resume_with_changed_behaviour_is_refused_before_anything_is_written(
+    config, reference, tmp_path, monkeypatch
+):
+    from taric.eval.runner import ResumeMismatch
+
+    run = tmp_path / "run"
+    kept = first_lines(reference, run, 4)
+    # a "fix" that changes what the simulator does (one second less of budget), settings unchanged
+    monkeypatch.setattr(EpisodeConfig, "budget_s", lambda self, episode: 11.0)
+    with pytest.raises(ResumeMismatch, match=r"re-simulating the finished unit taric on wild .*duration_s"):
+        run_benchmark(config, run, workers=1, progress=False)
+    assert (run / RESULTS_FILE).read_text().splitlines() == kept  # no new result slipped in
+    monkeypatch.undo()
+    summary = run_benchmark(config, run, workers=1, progress=False)
+    assert (summary.already_done, summary.ran, summary.checked) == (4, 4, 2)
+    assert "2 re-simulated identically" in summary.text()
+    assert lines(run) == lines(reference)
+
+
+def test_a_tampered_line_fails_the_resume_check_which_can_be_skipped(config, reference, tmp_path):
+    run = tmp_path / "run"
+    kept = first_lines(reference, run, 4)
+    record = json.loads(kept[0])
+    record["path_length_m"] += 1.0
+    (run / RESULTS_FILE).write_text("".join(line + "\n" for line in [json.dumps(record), *kept[1:]]))
+    stored, true = record["path_length_m"], record["path_length_m"] - 1.0  # recorded -> re-simulated
+    with pytest.raises(ValueError, match=re.escape(f"(path_length_m: {stored!r} -> {true!r})")):
+        run_benchmark(config, run, workers=2, progress=False)  # the check runs in the pool too
+    assert len((run / RESULTS_FILE).read_text().splitlines()) == 4
+    summary = run_benchmark(config, run, workers=1, progress=False, check_resume=False)
+    assert (summary.ran, summary.checked) == (4, 0)
+    with pytest.raises(TypeError, match="check_resume must be a bool"):
+        run_benchmark(config, run, workers=1, progress=False, check_resume="no")
 
 
 def test_torn_last_line_is_cut_and_redone(config, reference, tmp_path):

@@ -82,6 +82,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bench.add_argument("--scene-seed", type=int, default=0, help="seed of the scene generator")
     bench.add_argument("--save-trajectories", action="store_true", help="also save every trajectory")
     bench.add_argument("--no-progress", action="store_true", help="no progress bar")
+    bench.add_argument(
+        "--no-resume-check",
+        action="store_true",
+        help="resume without first re-simulating one finished unit per method (results of two code "
+        "versions may mix)",
+    )
     add_vlm_flags(bench)
     bench.set_defaults(run=_benchmark)
 
@@ -163,6 +169,7 @@ def _benchmark(args: argparse.Namespace) -> int:
             use_ray=args.ray is not None,
             ray_address=args.ray or None,
             progress=not args.no_progress,
+            check_resume=not args.no_resume_check,
         )
     except ValueError as error:  # a refused resume, a bad episode file: say what, no traceback
         raise SystemExit(f"taric benchmark: {error}") from None

@@ -38,6 +38,15 @@ last line (the process died mid-write: no newline, or a line that does not parse
 unit redone; a malformed line anywhere else is an error. Each line carries ``episode_sha`` (the
 digest of the episode it ran), so results of a changed episode file are never mixed in.
 
+**Resume check.** The identity records settings, not the code's behaviour: a fix that changes what a
+method does leaves ``run.json`` as it was. So a resume with ``SimPerception`` first re-simulates one
+finished unit of each method asked for (the first in run order) and compares it with its line: a
+difference refuses the resume, naming the unit and the fields, before any new line is written
+(new units that finish meanwhile are held back, not written). It costs one unit per method (~1 %
+of a full run's units on the first resume, and nothing for a fresh run). ``check_resume=False``
+(``--no-resume-check``) skips it, for a user who knows the change is immaterial; a VLM run is never
+checked (its replies cannot be replayed).
+
 **Reading a run back.** ``read_results`` (the lines), ``config_from_run`` (the ``BenchmarkConfig``
 that ``run.json`` records), ``run_episode_set`` (the set replayed) and ``simulate_unit`` (one unit
 re-run in this process, bit-identical to its line; ``SimPerception`` only) serve ``taric report``.
@@ -87,6 +96,7 @@ __all__ = [
     "PerceptionSpec",
     "PreparedUnit",
     "ResultStore",
+    "ResumeMismatch",
     "RunSummary",
     "SceneSpec",
     "Task",
@@ -691,11 +701,14 @@ class RunSummary:
     repaired: bool
     """Whether a torn last line was cut off."""
     wall_s: float
+    checked: int = 0
+    """Finished units re-simulated and found identical to their lines (the resume check)."""
 
     def text(self) -> str:
         repaired = " (a torn last line was redone)" if self.repaired else ""
+        checked = f" ({self.checked} re-simulated identically)" if self.checked else ""
         return (
-            f"{self.ran} episodes run, {self.already_done} found done{repaired}, "
+            f"{self.ran} episodes run, {self.already_done} found done{checked}{repaired}, "
             f"{self.already_done + self.ran}/{self.total} in {self.out_dir / RESULTS_FILE} "
             f"({self.wall_s:.0f} s)"
         )
@@ -709,12 +722,17 @@ def run_benchmark(
     ray_address: str | None = None,
     use_ray: bool = False,
     progress: bool = True,
+    check_resume: bool = True,
 ) -> RunSummary:
     """Run (or resume) ``config`` into ``out_dir`` (see the module docstring).
 
     ``workers``: processes on this machine (1 = in this process). ``use_ray``: Ray tasks instead,
     on the cluster at ``ray_address`` (None: an already initialised Ray, else a new local one).
+    ``check_resume``: re-simulate one finished unit per method first (module docstring, "Resume
+    check"); a difference raises ``ResumeMismatch`` and writes nothing.
     """
+    if not isinstance(check_resume, bool):
+        raise TypeError(f"check_resume must be a bool, actual type: {type(check_resume).__name__}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an int >= 1, actual value: {workers!r}")
     start = time.perf_counter()
@@ -734,10 +752,26 @@ def run_benchmark(
     ]
     _check_done(store, tasks)
     todo = [task for task in tasks if task.key not in store]
+    checks = _resume_checks(store, tasks, config) if check_resume and todo else []
+    unchecked = {task.key for task in checks}
+    held: list[UnitOutput] = []  # new results, written once every check has passed
     bar = _progress(progress, len(tasks), len(tasks) - len(todo))
     try:
-        for output in _execute(todo, config, workers=workers, use_ray=use_ray, ray_address=ray_address):
-            store.append(output)
+        work = checks + todo
+        for output in _execute(work, config, workers=workers, use_ray=use_ray, ray_address=ray_address):
+            key = record_key(output.record)
+            if key in unchecked:
+                _compare(store, output.record, out_dir)
+                unchecked.discard(key)
+                if not unchecked:
+                    for kept in held:
+                        store.append(kept)
+                    held.clear()
+                continue
+            if unchecked:
+                held.append(output)
+            else:
+                store.append(output)
             if bar is not None:
                 bar.update(1)
                 record = output.record
@@ -752,7 +786,36 @@ def run_benchmark(
         ran=len(todo),
         repaired=store.repaired,
         wall_s=time.perf_counter() - start,
+        checked=len(checks),
     )
+
+
+class ResumeMismatch(ValueError):
+    """A finished unit re-simulated by the resume check differs from its line in episodes.jsonl."""
+
+
+def _resume_checks(store: ResultStore, tasks: Sequence[Task], config: BenchmarkConfig) -> list[Task]:
+    """The first finished task (in run order) of each method, when the units can be re-simulated."""
+    if config.perception.kind != "sim":
+        return []
+    first: dict[str, Task] = {}
+    for task in tasks:
+        if task.key in store and task.method not in first:
+            first[task.method] = task
+    return list(first.values())
+
+
+def _compare(store: ResultStore, record: dict, out_dir: Path) -> None:
+    stored = store.records[record_key(record)]
+    fields = sorted(k for k in stored.keys() | record.keys() if stored.get(k) != record.get(k))
+    if fields:
+        shown = "; ".join(f"{k}: {stored.get(k)!r} -> {record.get(k)!r}" for k in fields[:6])
+        raise ResumeMismatch(
+            f"{out_dir}: re-simulating the finished unit {record['method']} on {record['scene']} "
+            f"episode {record['episode']} seed {record['seed']} gives another result ({shown}): the "
+            "code behaves differently from the code that wrote this run, so its results would mix. "
+            "Use another --out (or --no-resume-check if the change is known to be immaterial)"
+        )
 
 
 def _execute(

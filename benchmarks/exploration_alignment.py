@@ -17,11 +17,13 @@ whether the scoring is to blame, each rule with the same noise:
 * ``base``: the model the benchmark runs (saturating depth-weighted share of named pixels);
 * ``contrast``: per named class or landmark, only the share above its share over all the tiles
   counts (terrain that lies in every direction gives nothing);
-* ``relative``: the contrast scaled so that the best tile scores s_max (a model ranking the tiles);
+* ``relative``: the contrast scaled so that the best tile scores s_max (the same ranking as
+  ``contrast`` before the noise, but without saturation: a model that ranks the tiles);
 * ``landmarks``: the contrast of named landmark objects only, terrain words ignored.
 
 This is an analysis, not a speed benchmark: it prints the means over the episodes whose first
-guidance is exploration.
+guidance is exploration (the others see a goal cue, or a start that the gate passed on a
+distractor), and the median share of the strips that score near saturation.
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ from taric.types import Observation
 
 RULES = ("base", "contrast", "relative", "landmarks")
 ROUTE_LOOKAHEAD_M = 40.0
+HIGH_SCORE = 0.8
+"""A strip scoring above this is near the tile model's saturation (s_max_e = 0.9)."""
 
 
 class RulePerception(SimPerception):
@@ -108,7 +112,9 @@ def route_yaw(world, episode) -> float:
 def first_guidance(world, renderer, config: EpisodeConfig, episode, rule: str):
     camera = config.camera()
     perception = RulePerception(world, rng_for(0, episode.index, "perception"), rule)
-    navigator = TaricNavigator(TaricConfig(), perception, camera, rng_for(0, episode.index, "navigator"))
+    navigator = TaricNavigator(
+        TaricConfig.for_platform(episode.platform), perception, camera, rng_for(0, episode.index, "navigator")
+    )
     navigator.reset(episode.instruction)
     robot = Robot(world, episode.platform, episode.start_xy_yaw, np.random.default_rng(0), config.drift)
     cam = camera_from_base_pose(robot.world_from_base, config.camera_height_m)
@@ -121,7 +127,8 @@ def first_guidance(world, renderer, config: EpisodeConfig, episode, rule: str):
         world_from_base=robot.world_from_base,
         extras={"frame": frame},
     )
-    return navigator.update(navigator.perceive(obs))
+    result = navigator.perceive(obs)
+    return navigator.update(result), result
 
 
 def main() -> None:
@@ -143,9 +150,9 @@ def main() -> None:
             episodes = make_episode_set(world, "scout_mini", args.episodes).episodes
         episodes = episodes[: args.episodes]
         for rule in rules:
-            cue, ahead, best = [], [], []
+            cue, ahead, best, high = [], [], [], []
             for episode in episodes:
-                guidance = first_guidance(world, renderer, config, episode, rule)
+                guidance, result = first_guidance(world, renderer, config, episode, rule)
                 if guidance.mode != "exploration" or guidance.bearing_rad is None:
                     continue
                 route = route_yaw(world, episode)
@@ -153,11 +160,16 @@ def main() -> None:
                 cue.append(math.cos(guidance.bearing_rad - route))
                 ahead.append(math.cos(off))
                 best.append(math.cos(max(0.0, off - math.pi / 4)))
+                high.append(float(np.mean(result.exploration_scores > HIGH_SCORE)))
+            if not cue:
+                print(f"{scene} {rule:9s} no view with exploration guidance among {len(episodes)} episodes")
+                continue
             cue_, ahead_ = np.array(cue), np.array(ahead)
             print(
                 f"{scene} {rule:9s} {len(cue)} views: cos(cue - route) {cue_.mean():+.3f}, straight ahead "
                 f"{ahead_.mean():+.3f}, best in view {np.mean(best):+.3f}; the cue beats straight ahead in "
-                f"{np.mean(cue_ > ahead_):.0%} of the views"
+                f"{np.mean(cue_ > ahead_):.0%} of the views; median share of strips scoring > {HIGH_SCORE}: "
+                f"{np.median(high):.0%}"
             )
 
 

@@ -22,6 +22,7 @@ from taric.eval.runner import (
     config_from_run,
     prepare_unit,
     read_results,
+    record_key,
     run_benchmark,
     run_episode_set,
     simulate_unit,
@@ -154,6 +155,65 @@ def test_a_tampered_line_fails_the_resume_check_which_can_be_skipped(config, ref
     assert (summary.ran, summary.checked) == (4, 0)
     with pytest.raises(TypeError, match="check_resume must be a bool"):
         run_benchmark(config, run, workers=1, progress=False, check_resume="no")
+
+
+def test_results_finishing_before_the_check_are_held_back(config, reference, tmp_path, monkeypatch):
+    """A pool may deliver new units before the check's unit: nothing may be written before it passes."""
+    import taric.eval.runner as runner
+
+    execute = runner._execute
+
+    def todo_first(tasks, *args, **kwargs):
+        outputs = list(execute(tasks, *args, **kwargs))
+        done = {record_key(json.loads(line)) for line in (run / RESULTS_FILE).read_text().splitlines()}
+        return iter(sorted(outputs, key=lambda output: record_key(output.record) in done))
+
+    monkeypatch.setattr(runner, "_execute", todo_first)
+    run = tmp_path / "run"
+    kept = first_lines(reference, run, 4)
+    before = {path.name: path.read_bytes() for path in run.rglob("*.json")}
+    more = replace(config, seeds=(0, 1, 2))  # more work: run.json and the episode set would change
+    tampered = json.loads(kept[0]) | {"n_steps": -1}
+    (run / RESULTS_FILE).write_text("".join(line + "\n" for line in [json.dumps(tampered), *kept[1:]]))
+    with pytest.raises(ValueError, match=r"n_steps: -1 -> "):
+        run_benchmark(more, run, workers=1, progress=False)
+    assert len((run / RESULTS_FILE).read_text().splitlines()) == 4  # the held results were dropped
+    assert {path.name: path.read_bytes() for path in run.rglob("*.json")} == before  # run.json too
+    (run / RESULTS_FILE).write_text("".join(line + "\n" for line in kept))
+    summary = run_benchmark(config, run, workers=1, progress=False)
+    assert (summary.ran, summary.checked) == (4, 2)  # one unit per (method, scene)
+    assert lines(run) == lines(reference)
+
+
+def test_a_mismatch_names_a_changed_environment(config, reference, tmp_path):
+    from taric.eval.runner import RUN_FILE, environment
+
+    run = tmp_path / "run"
+    kept = first_lines(reference, run, 4)
+    recorded = json.loads((run / RUN_FILE).read_text())
+    assert recorded["environment"] == environment()  # recorded when the run was created
+    recorded["environment"]["numpy"] = "0.0"
+    (run / RUN_FILE).write_text(json.dumps(recorded))
+    tampered = json.loads(kept[0]) | {"n_steps": -1}
+    (run / RESULTS_FILE).write_text("".join(line + "\n" for line in [json.dumps(tampered), *kept[1:]]))
+    with pytest.raises(ValueError, match=r"numpy '0\.0' -> '"):
+        run_benchmark(config, run, workers=1, progress=False)
+
+
+def test_no_resume_check_flag_reaches_the_runner(monkeypatch, tmp_path):
+    import taric.eval.runner as runner
+    from taric.eval.cli import _benchmark
+
+    seen = {}
+
+    def fake_run(config, out, **kwargs):
+        seen.update(kwargs)
+        return runner.RunSummary(out_dir=tmp_path, total=0, already_done=0, ran=0, repaired=False, wall_s=0.0)
+
+    monkeypatch.setattr(runner, "run_benchmark", fake_run)
+    for flags, expected in (([], True), (["--no-resume-check"], False)):
+        args = parser().parse_args(["benchmark", "--scene", "wild", "--out", str(tmp_path), *flags])
+        assert _benchmark(args) == 0 and seen["check_resume"] is expected
 
 
 def test_torn_last_line_is_cut_and_redone(config, reference, tmp_path):

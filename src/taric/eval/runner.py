@@ -40,12 +40,16 @@ digest of the episode it ran), so results of a changed episode file are never mi
 
 **Resume check.** The identity records settings, not the code's behaviour: a fix that changes what a
 method does leaves ``run.json`` as it was. So a resume with ``SimPerception`` first re-simulates one
-finished unit of each method asked for (the first in run order) and compares it with its line: a
-difference refuses the resume, naming the unit and the fields, before any new line is written
-(new units that finish meanwhile are held back, not written). It costs one unit per method (~1 %
-of a full run's units on the first resume, and nothing for a fresh run). ``check_resume=False``
-(``--no-resume-check``) skips it, for a user who knows the change is immaterial; a VLM run is never
-checked (its replies cannot be replayed).
+finished unit of each (method, scene) asked for (the first in run order) and compares it with its
+line: a difference raises ``ResumeMismatch``, naming the unit and the fields, before anything is
+written (``run.json``, a grown episode set, a result line: units that finish meanwhile are held
+back; only the repair of a torn last line happens first). It is a spot check: a change that only
+shows in other units (another seed, a later episode, the other platform) passes it. It costs one
+unit per (method, scene) on every resume that has work left (20 of the full protocol's 6000), and
+nothing on a fresh run. ``run.json`` also records the software and CPU the run was created with
+(``environment()``); a mismatch names them when they differ, as floating point may then differ in
+the last bits. ``check_resume=False`` (``--no-resume-check``) skips the check, for a user who knows
+the change is immaterial; a VLM run is never checked (its replies cannot be replayed).
 
 **Reading a run back.** ``read_results`` (the lines), ``config_from_run`` (the ``BenchmarkConfig``
 that ``run.json`` records), ``run_episode_set`` (the set replayed) and ``simulate_unit`` (one unit
@@ -101,6 +105,7 @@ __all__ = [
     "SceneSpec",
     "Task",
     "config_from_run",
+    "environment",
     "episode_record",
     "load_trajectory",
     "prepare_unit",
@@ -356,7 +361,7 @@ class PreparedUnit:
             self.episode_config,
             self.renderer,
             on_update=on_update,
-            render_rgb=bool(getattr(self.perception, "reads_rgb", True)),
+            render_rgb=getattr(self.perception, "reads_rgb", True),
         )
 
 
@@ -680,7 +685,9 @@ def simulate_unit(
     on_update: Callable | None = None,
 ) -> EpisodeResult:
     """Re-run one unit in this process, bit-identical to the benchmark's run of it (``SimPerception``
-    only: a real model's replies cannot be replayed). For figures and checks."""
+    only: a real model's replies cannot be replayed). For figures and checks. As in the benchmark,
+    the frames are rendered without colour (``SimPerception.reads_rgb``): an ``on_update`` sees a
+    black ``obs.rgb`` and the labels in ``obs.extras["frame"]``."""
     if config.perception.kind != "sim":
         raise ValueError("only SimPerception units can be re-simulated; a VLM run saves its trajectories")
     return prepare_unit(Task(config, method, seed, episode)).run(on_update=on_update)
@@ -728,8 +735,8 @@ def run_benchmark(
 
     ``workers``: processes on this machine (1 = in this process). ``use_ray``: Ray tasks instead,
     on the cluster at ``ray_address`` (None: an already initialised Ray, else a new local one).
-    ``check_resume``: re-simulate one finished unit per method first (module docstring, "Resume
-    check"); a difference raises ``ResumeMismatch`` and writes nothing.
+    ``check_resume``: re-simulate one finished unit per (method, scene) first (module docstring,
+    "Resume check"); a difference raises ``ResumeMismatch`` before anything is written.
     """
     if not isinstance(check_resume, bool):
         raise TypeError(f"check_resume must be a bool, actual type: {type(check_resume).__name__}")
@@ -739,8 +746,12 @@ def run_benchmark(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     worlds = {scene: _CACHE.world(config.scene, scene) for scene in config.scenes}
-    _check_run_file(out_dir, config, worlds)
-    sets = {scene: _episode_set(out_dir, config, worlds[scene], progress) for scene in config.scenes}
+    run_file = _run_file(out_dir, config, worlds)  # checked now, written once the checks pass
+    sets, unsaved = {}, []
+    for scene in config.scenes:
+        sets[scene], save = _episode_set(out_dir, config, worlds[scene], progress)
+        if save is not None:
+            unsaved.append(save)
     store = ResultStore(out_dir)
     tasks = [
         Task(config, method, seed, episode)
@@ -755,27 +766,42 @@ def run_benchmark(
     checks = _resume_checks(store, tasks, config) if check_resume and todo else []
     unchecked = {task.key for task in checks}
     held: list[UnitOutput] = []  # new results, written once every check has passed
+
+    def commit() -> None:
+        """The run's files, then the results held back: only after every check has passed."""
+        run_file.write()
+        for save in unsaved:
+            save()
+        unsaved.clear()
+        for kept in held:
+            keep(kept)
+        held.clear()
+
+    def keep(output: UnitOutput) -> None:
+        store.append(output)
+        if bar is not None:
+            bar.update(1)
+            record = output.record
+            bar.set_postfix_str(f"{record['method']} {record['termination']}", refresh=False)
+
     bar = _progress(progress, len(tasks), len(tasks) - len(todo))
+    if bar is not None and checks:
+        bar.set_postfix_str(f"re-simulating {len(checks)} finished units (resume check)", refresh=True)
     try:
+        if not checks:
+            commit()
         work = checks + todo
         for output in _execute(work, config, workers=workers, use_ray=use_ray, ray_address=ray_address):
             key = record_key(output.record)
             if key in unchecked:
-                _compare(store, output.record, out_dir)
+                _compare(store, output.record, out_dir, run_file.environment)
                 unchecked.discard(key)
                 if not unchecked:
-                    for kept in held:
-                        store.append(kept)
-                    held.clear()
-                continue
-            if unchecked:
+                    commit()
+            elif unchecked:
                 held.append(output)
             else:
-                store.append(output)
-            if bar is not None:
-                bar.update(1)
-                record = output.record
-                bar.set_postfix_str(f"{record['method']} {record['termination']}", refresh=False)
+                keep(output)
     finally:
         if bar is not None:
             bar.close()
@@ -795,27 +821,55 @@ class ResumeMismatch(ValueError):
 
 
 def _resume_checks(store: ResultStore, tasks: Sequence[Task], config: BenchmarkConfig) -> list[Task]:
-    """The first finished task (in run order) of each method, when the units can be re-simulated."""
+    """The first finished task (in run order) of each (method, scene), when units can be re-simulated."""
     if config.perception.kind != "sim":
         return []
-    first: dict[str, Task] = {}
+    first: dict[tuple[str, str], Task] = {}
     for task in tasks:
-        if task.key in store and task.method not in first:
-            first[task.method] = task
+        if task.key in store:
+            first.setdefault((task.method, task.episode.scene), task)
     return list(first.values())
 
 
-def _compare(store: ResultStore, record: dict, out_dir: Path) -> None:
+def _compare(store: ResultStore, record: dict, out_dir: Path, recorded_environment: dict | None) -> None:
     stored = store.records[record_key(record)]
     fields = sorted(k for k in stored.keys() | record.keys() if stored.get(k) != record.get(k))
-    if fields:
-        shown = "; ".join(f"{k}: {stored.get(k)!r} -> {record.get(k)!r}" for k in fields[:6])
-        raise ResumeMismatch(
-            f"{out_dir}: re-simulating the finished unit {record['method']} on {record['scene']} "
-            f"episode {record['episode']} seed {record['seed']} gives another result ({shown}): the "
-            "code behaves differently from the code that wrote this run, so its results would mix. "
-            "Use another --out (or --no-resume-check if the change is known to be immaterial)"
-        )
+    if not fields:
+        return
+    shown = "; ".join(f"{k}: {stored.get(k)!r} -> {record.get(k)!r}" for k in fields[:6])
+    here = environment()
+    changed = [
+        f"{k} {recorded_environment.get(k)!r} -> {here[k]!r}"
+        for k in sorted(here)
+        if recorded_environment is not None and recorded_environment.get(k) != here[k]
+    ]
+    cause = (
+        "the code behaves differently from the code that wrote this run"
+        if not changed
+        else "the code, or this machine's software and CPU, which differ from those that wrote the run "
+        f"({', '.join(changed)}; floating point may differ in the last bits), behave differently"
+    )
+    raise ResumeMismatch(
+        f"{out_dir}: re-simulating the finished unit {record['method']} on {record['scene']} "
+        f"episode {record['episode']} seed {record['seed']} gives another result ({shown}): {cause}, "
+        "so its results would mix. Use another --out (or --no-resume-check if the change is known "
+        "to be immaterial)"
+    )
+
+
+def environment() -> dict[str, str]:
+    """The software and CPU a run's numbers were computed with (recorded in run.json, not checked)."""
+    import platform
+
+    import numba
+
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "machine": platform.machine(),
+        "processor": platform.processor() or platform.machine(),
+    }
 
 
 def _execute(
@@ -872,8 +926,11 @@ def _progress(enabled: bool, total: int, initial: int):
     return tqdm(total=total, initial=initial, desc="benchmark", unit="episode", dynamic_ncols=True)
 
 
-def _episode_set(out_dir: Path, config: BenchmarkConfig, world: World, progress: bool) -> EpisodeSet:
-    """The set replayed for ``world``: the user's file, else the run's copy, grown or generated as needed."""
+def _episode_set(
+    out_dir: Path, config: BenchmarkConfig, world: World, progress: bool
+) -> tuple[EpisodeSet, Callable[[], None] | None]:
+    """The set replayed for ``world`` (the user's file, else the run's copy, grown or generated as
+    needed) and, when the run's copy must be (re)written, the call that writes it."""
     path = out_dir / "episodes" / f"{world.name}-{config.platform}.json"
     user = [s for s in (load_episode_set(p) for p in config.episode_files) if s.scene == world.name]
     if len(user) > 1:
@@ -887,8 +944,7 @@ def _episode_set(out_dir: Path, config: BenchmarkConfig, world: World, progress:
             )
         validate_episode_set(episode_set, world)
         episode_set.head(config.n_episodes)  # enough episodes?
-        save_episode_set(replace(episode_set, source=str(path)), path)
-        return episode_set
+        return episode_set, _saver(episode_set, path)
     if path.is_file():
         episode_set = load_episode_set(path, world)
         if episode_set.params is not None and episode_set.params != config.episode_set:
@@ -899,12 +955,34 @@ def _episode_set(out_dir: Path, config: BenchmarkConfig, world: World, progress:
         episode_set = make_episode_set(world, config.platform, 0, config.episode_set)
     if len(episode_set) < config.n_episodes:
         episode_set = extend_episode_set(episode_set, world, config.n_episodes, progress=progress)
-        save_episode_set(replace(episode_set, source=str(path)), path)
-    return episode_set
+        return episode_set, _saver(episode_set, path)
+    return episode_set, None
 
 
-def _check_run_file(out_dir: Path, config: BenchmarkConfig, worlds: dict[str, World]) -> None:
-    """Write run.json, or check that the identity recorded there is this run's."""
+def _saver(episode_set: EpisodeSet, path: Path) -> Callable[[], None]:
+    return lambda: save_episode_set(replace(episode_set, source=str(path)), path)
+
+
+@dataclass(frozen=True)
+class _RunFile:
+    """run.json as this run will write it, its identity already checked against the recorded one."""
+
+    path: Path
+    content: dict
+
+    @property
+    def environment(self) -> dict | None:
+        """The environment recorded when the run was created (None in a run.json from before)."""
+        return self.content.get("environment")
+
+    def write(self) -> None:
+        temporary = self.path.with_name(f".{self.path.name}.tmp")
+        temporary.write_text(json.dumps(self.content, indent=1, sort_keys=True) + "\n")
+        temporary.replace(self.path)
+
+
+def _run_file(out_dir: Path, config: BenchmarkConfig, worlds: dict[str, World]) -> _RunFile:
+    """The run.json to write; ValueError when out_dir holds a run whose identity is not this run's."""
     path = out_dir / RUN_FILE
     identity = config.identity(worlds)
     if path.is_file():
@@ -927,8 +1005,10 @@ def _check_run_file(out_dir: Path, config: BenchmarkConfig, worlds: dict[str, Wo
             )
         identity = {**identity, "worlds": merged_worlds}
         created = previous.get("created_utc")
+        recorded = previous.get("environment")
     else:
         created = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        recorded = environment()
     content = {
         "format": RUN_FORMAT,
         "version": RUN_VERSION,
@@ -938,9 +1018,9 @@ def _check_run_file(out_dir: Path, config: BenchmarkConfig, worlds: dict[str, Wo
         "save_trajectories": config.trajectories,
         "scene_cache_dir": config.scene.cache_dir,
     }
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_text(json.dumps(content, indent=1, sort_keys=True) + "\n")
-    temporary.replace(path)
+    if recorded is not None:
+        content["environment"] = recorded
+    return _RunFile(path, content)
 
 
 def _differences(old: object, new: object, prefix: str = "") -> list[str]:

@@ -48,8 +48,9 @@ other core is free, but as low as 80 fps at 640 x 480 when another process holds
 ``Renderer``). A frame's time at 640 x 480 is split about evenly between the march (the cells a
 column crosses and the ~25 000 runs of rows it fills) and writing the 307 200 pixels (~5 ns each);
 without the colour image (``render(pose, rgb=False)``: depth and labels only, what ``SimPerception``
-reads) a 640 x 480 frame takes ~0.6-0.7x the time (measured in one run, one thread, shared machine:
-201 -> 284 fps in Wild, 219 -> 287 fps in Suburban).
+reads) a 640 x 480 frame takes 0.65-0.85x the time, i.e. is 1.2-1.5x faster (two runs of
+``bench_render.py --scenes --threads 1`` on the shared machine: Wild 201 -> 284 and 215 -> 259 fps,
+Suburban 219 -> 287 and 246 -> 380 fps).
 Measured and not worth it (frames within +-10 %, so the kernel was kept): a max-top pyramid with
 O(1) skipping of 4 m and 32 m blocks (2-6x fewer cells stepped, no faster overall), a row-major
 second pass over recorded runs (2x faster where faces fill the view, 10 % slower on open ground),
@@ -190,7 +191,8 @@ class Renderer:
         """Render the view of a level camera at ``world_from_cam`` (4x4, optical frame).
 
         ``rgb=False`` renders depth and labels only (``Frame.rgb`` is None), identical to those of a
-        colour render and about 15-20 % faster: for consumers of the labels, e.g. ``SimPerception``.
+        colour render and 1.2-1.5x faster at 640 x 480: for consumers of the labels, e.g.
+        ``SimPerception``.
 
         Raises ValueError for an invalid pose (see ``check_pose``) or a camera that is not level.
         """

@@ -114,6 +114,9 @@ def test_tables_follow_the_paper_layout():
     assert "| w/o 3D Cue Memory | 0.0 | 0.00 | 100.0 | 0.0 |" in ablation
     assert "| Full system | 25.0 ± 35.4 | 0.20 ± 0.28 | 75.0 ± 35.4 | 25.0 ± 35.4 |" in ablation
     assert "w/o Cue Extraction" not in ablation  # not run
+    assert "mean ± std over 1/2 seeds of 2 episodes" in markdown  # nomad-style has one seed
+    one_seed, _ = main_table(aggregate([r for r in records if r["seed"] == 0]), ["wild"])
+    assert "one seed (no std) of" in one_seed and "±" not in one_seed
 
 
 def test_net_progress_known_values():

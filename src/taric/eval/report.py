@@ -217,8 +217,9 @@ def _table(summary, scenes, rows, columns, first) -> tuple[str, str]:
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     seeds = sorted({summary[k]["seeds"] for k in summary if k[0] in scenes})
     episodes = sorted({summary[k]["episodes"] for k in summary if k[0] in scenes})
+    spread = "one seed (no std)" if seeds == [1] else f"mean ± std over {'/'.join(map(str, seeds))} seeds"
     note = (
-        f"\nmean ± std over {'/'.join(map(str, seeds))} seeds of {'/'.join(map(str, episodes))} episodes "
+        f"\n{spread} of {'/'.join(map(str, episodes))} episodes "
         f"per scene; SR, Fail@CF, CFSR in %, SPL unitless. {_CAPTION}\n"
     )
     markdown = "\n".join(lines) + "\n" + note

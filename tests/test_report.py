@@ -227,6 +227,21 @@ def test_report_of_a_real_run(run_dir, tmp_path):
         assert pixels.shape[0] > 200 and pixels.std() > 10  # a drawn figure, not a blank canvas
 
 
+def test_report_of_some_seeds_only(run_dir, tmp_path):
+    output = write_report(run_dir, tmp_path, seeds=[1], figures=False, iou_views=0)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    only = [r for r in read_results(run_dir) if r["seed"] == 1]
+    expected = aggregate(only)[("wild", "taric")]
+    assert summary["wild/taric"]["seeds"] == 1 and summary["wild/taric"]["sr"][0] == expected["sr"][0]
+    assert summary["diagnostics"]["wild/taric"]["units"] == len([r for r in only if r["method"] == "taric"])
+    assert "one seed (no std)" in (tmp_path / "table_main.md").read_text()
+    assert {p.name for p in output.files} >= {"table_main.md", "table_diagnostics.md"}
+    with pytest.raises(
+        ValueError, match=r"seeds must be some of the run's seeds \[0, 1\], actual value: \[5\]"
+    ):
+        write_report(run_dir, tmp_path, seeds=[5], figures=False, iou_views=0)
+
+
 def test_report_of_a_missing_episode_names_it(run_dir, tmp_path):
     with pytest.raises(ValueError, match="no episode 9"):
         write_report(run_dir, tmp_path, episode=("wild", 9), iou_views=0)
@@ -237,4 +252,5 @@ def test_report_flags():
     register(root.add_subparsers(dest="command", required=True))
     args = root.parse_args(["report", "runs/x", "--episode", "wild:3", "--seed", "2", "--iou-views", "0"])
     assert (args.run_dir, args.episode, args.seed, args.iou_views) == ("runs/x", "wild:3", 2, 0)
+    assert args.seeds is None and root.parse_args(["report", "x", "--seeds", "0,2"]).seeds == (0, 2)
     assert args.run.__name__ == "_report"

@@ -104,6 +104,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     report.add_argument("--seed", type=int, default=None, help="run seed of the trajectory figures")
     report.add_argument(
+        "--seeds",
+        type=lambda text: parse_list(text, int),
+        default=None,
+        help="report only these run seeds, e.g. 0,1 (default: all; tables keep complete seeds only)",
+    )
+    report.add_argument(
         "--iou-views", type=int, default=12, help="views per scene for the IoU table (0: no IoU table)"
     )
     report.add_argument("--no-figures", action="store_true", help="tables only")
@@ -200,6 +206,7 @@ def _report(args: argparse.Namespace) -> int:
             iou_views=args.iou_views,
             iou_backends=extra,
             scene_cache_dir=None if args.scene_cache is None else Path(args.scene_cache),
+            seeds=args.seeds,
         )
     except ValueError as error:
         raise SystemExit(f"taric report: {error}") from None

@@ -540,13 +540,25 @@ def write_report(
     iou_views: int = 12,
     iou_backends: Mapping[str, object] | None = None,
     scene_cache_dir: str | Path | None = None,
+    seeds: Sequence[int] | None = None,
 ) -> ReportOutput:
-    """Write the tables and figures of ``run_dir`` (see the module docstring)."""
+    """Write the tables and figures of ``run_dir`` (see the module docstring).
+
+    ``seeds``: report only the units of these run seeds (tables, diagnostics, CFSR curve), e.g. the
+    complete seeds of a run still under way, whose diagnostics would otherwise pool the incomplete
+    ones too; None: every unit (the tables keep only complete seeds either way).
+    """
     run_dir = Path(run_dir)
     config = config_from_run(run_dir, scene_cache_dir=scene_cache_dir)
+    records = read_results(run_dir)
+    if seeds is not None:
+        present = sorted({r["seed"] for r in records})
+        unknown = sorted(set(seeds) - set(present))
+        if not seeds or unknown:
+            raise ValueError(f"seeds must be some of the run's seeds {present}, actual value: {list(seeds)}")
+        records = [r for r in records if r["seed"] in set(seeds)]
     out = ReportOutput(Path(out_dir) if out_dir is not None else run_dir / "report")
     out.out_dir.mkdir(parents=True, exist_ok=True)
-    records = read_results(run_dir)
     scenes = [s for s in config.scenes if any(r["scene"] == s for r in records)] or list(config.scenes)
     summary = aggregate(records, n_episodes=config.n_episodes)
     missing = sum(row["missing"] for row in summary.values())

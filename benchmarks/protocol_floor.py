@@ -6,8 +6,8 @@ The full protocol is 6000 units (2 scenes x 100 episodes x 3 seeds x 10 methods,
 Each unit makes one perception update (a rendered frame, ``SimPerception``, then ~3 guidance and ~29
 control steps) every 2.8 s of simulated time, and most units run to their time budget. The mean
 number of updates per unit of each scene is read from a run folder's ``episodes.jsonl`` (``--run``;
-a finished or partial full run), else it is the mean over the first 4521 units of our full run
-(2026-12-16): Wild 1057, Suburban 566.
+a finished or partial full run), else it is the mean over the 6000 units of our full run
+(2026-12-16): Wild 1052, Suburban 558.
 
 The script times, with ``Renderer(threads=1)`` (what each benchmark worker uses) at the paper's
 640 x 480 on the episodes' start views of each scene (``sample_episodes(..., seed=0)``; per view the best of
@@ -47,7 +47,7 @@ from taric.sim.scenes import load_scene
 
 SCENES = ("wild", "suburban")
 UNITS_PER_SCENE = 100 * 3 * 10
-DEFAULT_UPDATES = {"wild": 1057.0, "suburban": 566.0}
+DEFAULT_UPDATES = {"wild": 1052.0, "suburban": 558.0}
 _FILL_BODY = "    label = grid.terrain[cell]\n"
 
 

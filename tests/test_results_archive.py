@@ -1,0 +1,24 @@
+"""The README's full-protocol tables are what ``taric report`` makes of the committed run records."""
+
+from __future__ import annotations
+
+import tarfile
+from pathlib import Path
+
+from taric.eval.report import write_report
+
+ROOT = Path(__file__).resolve().parents[1]
+ARCHIVE = ROOT / "docs" / "results" / "taric-full-2026-12-16.tar.gz"
+
+
+def test_readme_tables_are_remade_from_the_committed_run(tmp_path):
+    with tarfile.open(ARCHIVE) as archive:
+        archive.extractall(tmp_path, filter="data")
+    run = tmp_path / "taric-full-2026-12-16"
+    assert sum(1 for _ in (run / "episodes.jsonl").open()) == 6000
+    write_report(run, figures=False, iou_views=0)
+    readme = (ROOT / "README.md").read_text()
+    for name in ("table_main.md", "table_ablation.md", "table_diagnostics.md"):
+        table = (run / "report" / name).read_text().strip()
+        assert "mean ± std over 3 seeds" in table or name == "table_diagnostics.md"
+        assert table in readme, f"README's {name} differs from the report of the committed run"

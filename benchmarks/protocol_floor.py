@@ -6,7 +6,8 @@ The full protocol is 6000 units (2 scenes x 100 episodes x 3 seeds x 10 methods,
 Each unit makes one perception update (a rendered frame, ``SimPerception``, then ~3 guidance and ~29
 control steps) every 2.8 s of simulated time, and most units run to their time budget. The mean
 number of updates per unit of each scene is read from a run folder's ``episodes.jsonl`` (``--run``;
-a finished or partial full run), else it is the mean over the 6000 units of our full run
+a finished or partial run; its ``run.json`` also gives the camera, range, platform and scenes to
+time), else it is the mean over the 6000 units of our full run
 (2026-12-16): Wild 1052, Suburban 558.
 
 The script times, with ``Renderer(threads=1)`` (what each benchmark worker uses) at the paper's
@@ -14,14 +15,17 @@ The script times, with ``Renderer(threads=1)`` (what each benchmark worker uses)
 ``--repeats`` renders, interleaved):
 
 * the frame as the benchmark renders it (depth and labels, ``rgb=False``);
-* **the march alone**: the same kernel with ``_fill`` returning at once, so the column DDA, the
-  y-buffer tests and the sky run, and no pixel of a surface is written. The variant is built here
-  from the source of ``taric.sim.render`` (an exact text edit, checked to apply once), compiled
-  without the cache, and never used elsewhere.
+* **the march alone**: the same kernel with ``_fill`` a no-op, so the column DDA, the y-buffer
+  tests and the sky rows run, and no pixel of a surface is written. The variant is a second copy of
+  ``taric.sim.render`` executed from its source without the numba cache, whose ``_fill`` is replaced
+  (same parameters) before anything is compiled; each view checks that every pixel the real frame
+  calls sky is sky in the variant too (the march is the same). It is never used elsewhere.
 
-A unit cannot cost less than its frames' march, whatever else is made faster: the protocol's floor
-is the sum over scenes of 3000 units x updates per unit x march time, over the cores. When that
-exceeds ``--minutes``, the target is out of reach with the paper's frame on these cores.
+With this kernel a unit cannot cost less than its frames' march, whatever else is made faster:
+the floor is the sum over scenes of 3000 units x updates per unit x march time, over the cores.
+It is optimistic: it takes the start views only and perfect scaling over the cores (two benchmark
+workers on the 2 vCPUs here measured ~1.7x one). When it exceeds ``--minutes``, the target is out
+of reach with the paper's frame on these cores.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
+import math
 import platform
 import statistics
 import sys
@@ -40,26 +45,27 @@ import numba
 import numpy as np
 
 import taric.sim.render as render_module
+from taric.eval.runner import BenchmarkConfig, config_from_run
 from taric.geometry import pose_from_xy_yaw
-from taric.sim.episode import EpisodeConfig, camera_from_base_pose
+from taric.sim.episode import camera_from_base_pose
 from taric.sim.episodes import sample_episodes
-from taric.sim.scenes import load_scene
 
 SCENES = ("wild", "suburban")
 UNITS_PER_SCENE = 100 * 3 * 10
 DEFAULT_UPDATES = {"wild": 1052.0, "suburban": 558.0}
-_FILL_BODY = "    label = grid.terrain[cell]\n"
 
 
 def march_only_module() -> types.ModuleType:
-    """``taric.sim.render`` with ``_fill`` returning before it writes anything (not cached)."""
+    """A copy of ``taric.sim.render`` whose ``_fill`` does nothing (not cached, compiled on use)."""
     source = inspect.getsource(render_module)
-    if source.count(_FILL_BODY) != 1:
-        raise RuntimeError("taric.sim.render._fill changed: update the march-only edit in this script")
-    source = source.replace(_FILL_BODY, "    return\n" + _FILL_BODY).replace("cache=True", "cache=False")
+    if "cache=True" not in source:
+        raise RuntimeError("taric.sim.render has no cached kernel: update this script")
     module = types.ModuleType("taric_render_march_only")
     sys.modules[module.__name__] = module  # dataclasses look their module up
-    exec(compile(source, "taric_render_march_only", "exec"), module.__dict__)
+    exec(compile(source.replace("cache=True", "cache=False"), module.__name__, "exec"), module.__dict__)
+    parameters = ", ".join(inspect.signature(render_module._fill.py_func).parameters)
+    exec(f"def _fill({parameters}):\n    return None\n", module.__dict__)
+    module._fill = numba.njit(module._fill)  # resolved when _march_column first compiles
     return module
 
 
@@ -67,24 +73,27 @@ def updates_per_unit(run: Path | None) -> tuple[dict[str, float], str]:
     """Mean perception updates per unit of each scene: of the run folder, else of our full run."""
     if run is None:
         return dict(DEFAULT_UPDATES), "our full run, 2026-12-16"
-    rows = [json.loads(line) for line in (run / "episodes.jsonl").read_text().splitlines() if line]
     means = {}
-    for scene in SCENES:
-        counts = [row["perception_updates"] for row in rows if row["scene"] == scene]
-        if not counts:
-            raise SystemExit(f"{run}/episodes.jsonl holds no {scene} units")
-        means[scene] = statistics.fmean(counts)
+    with (run / "episodes.jsonl").open() as lines:
+        rows = [json.loads(line) for line in lines if line.strip()]
+    for scene in sorted({row["scene"] for row in rows}):
+        means[scene] = statistics.fmean(row["perception_updates"] for row in rows if row["scene"] == scene)
+    if not means:
+        raise SystemExit(f"{run}/episodes.jsonl holds no units")
     return means, f"{len(rows)} units of {run}"
 
 
-def start_views(scene: str, count: int, config: EpisodeConfig) -> tuple[object, list[np.ndarray]]:
-    world = load_scene(scene, 0)
-    episodes = sample_episodes(world, "scout_mini", count, seed=0, config=config)
+def start_views(config: BenchmarkConfig, scene: str, count: int) -> tuple[object, list[np.ndarray]]:
+    """The world and the camera poses of the first ``count`` episodes' starts (generated set)."""
+    world = config.scene.load(scene)
+    episodes = sample_episodes(
+        world, config.platform, count, seed=config.episode_set.seed, config=config.episode
+    )
     views = []
     for episode in episodes:
         x, y, yaw = episode.start_xy_yaw
         base = pose_from_xy_yaw(x, y, yaw, z_m=world.ground_at_point(x, y))
-        views.append(camera_from_base_pose(base, config.camera_height_m))
+        views.append(camera_from_base_pose(base, config.episode.camera_height_m))
     return world, views
 
 
@@ -108,34 +117,51 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--run", type=Path, help="a benchmark run folder (its episodes.jsonl)")
-    parser.add_argument("--poses", type=int, default=24, help="start views per scene")
-    parser.add_argument("--repeats", type=int, default=3, help="timed passes over the views (best)")
-    parser.add_argument("--minutes", type=float, default=60.0)
+    parser.add_argument("--run", type=Path, help="a benchmark run folder (run.json, episodes.jsonl)")
+    parser.add_argument("--poses", type=int, default=24, help="start views per scene (1-100)")
+    parser.add_argument("--repeats", type=int, default=3, help="renders per view and kernel (best)")
+    parser.add_argument("--minutes", type=float, default=60.0, help="the target for the protocol")
     parser.add_argument("--cores", type=int, default=2)
     args = parser.parse_args()
-    if args.poses < 1 or args.repeats < 1 or args.cores < 1 or not args.minutes > 0:
-        parser.error("--poses, --repeats and --cores must be >= 1 and --minutes > 0")
-    updates, source = updates_per_unit(args.run)
+    if not (1 <= args.poses <= 100 and args.repeats >= 1 and args.cores >= 1):
+        parser.error("--poses must be in [1, 100], --repeats and --cores >= 1")
+    if not (math.isfinite(args.minutes) and args.minutes > 0):
+        parser.error(f"--minutes must be finite and > 0, actual value: {args.minutes}")
+    if args.run is not None:
+        missing = [name for name in ("run.json", "episodes.jsonl") if not (args.run / name).is_file()]
+        if missing:
+            parser.error(f"{args.run} is not a benchmark run folder: no {' and no '.join(missing)}")
+        config = config_from_run(args.run)
+    else:
+        config = BenchmarkConfig()
+    try:
+        updates, source = updates_per_unit(args.run)
+    except (KeyError, TypeError, ValueError) as error:
+        parser.error(f"{args.run}/episodes.jsonl: a line without a valid perception_updates ({error})")
+    scenes = [scene for scene in config.scenes if scene in updates]
     print(f"{platform.processor() or platform.machine()}, numba {numba.__version__}, one thread")
-    total_updates = UNITS_PER_SCENE * sum(updates.values())
+    total_updates = UNITS_PER_SCENE * sum(updates[scene] for scene in scenes)
     budget_ms = 1e3 * args.cores * args.minutes * 60.0 / total_updates
     print(
-        f"{2 * UNITS_PER_SCENE} units, perception updates per unit "
-        + ", ".join(f"{scene} {updates[scene]:.0f}" for scene in SCENES)
+        f"{len(scenes) * UNITS_PER_SCENE} units, perception updates per unit "
+        + ", ".join(f"{scene} {updates[scene]:.0f}" for scene in scenes)
         + f" ({source}): {args.minutes:g} min on {args.cores} cores leave {budget_ms:.2f} ms "
         "per update on average, everything included"
     )
-    config = EpisodeConfig()
-    camera = config.camera()
+    camera = config.episode.camera()
+    range_m = config.episode.max_range_m
     march = march_only_module()
     floor_s = 0.0
-    for scene in SCENES:
-        world, views = start_views(scene, args.poses, config)
+    for scene in scenes:
+        world, views = start_views(config, scene, args.poses)
         renderers = (
-            render_module.Renderer(world, camera, max_range_m=config.max_range_m, threads=1),
-            march.Renderer(world, camera, max_range_m=config.max_range_m, threads=1),
+            render_module.Renderer(world, camera, max_range_m=range_m, threads=1),
+            march.Renderer(world, camera, max_range_m=range_m, threads=1),
         )
+        for view in views:
+            sky = renderers[0].render(view, rgb=False).terrain == render_module.SKY
+            if not np.all(renderers[1].render(view, rgb=False).terrain[sky] == render_module.SKY):
+                raise RuntimeError("the march-only kernel marches differently: update this script")
         frame_ms, march_ms = frame_times_ms(renderers, views, args.repeats)
         floor_s += 1e-3 * march_ms * UNITS_PER_SCENE * updates[scene] / args.cores
         print(
@@ -144,8 +170,8 @@ def main() -> None:
         )
     verdict = "over" if floor_s > 60.0 * args.minutes else "within"
     print(
-        f"the march alone takes {floor_s / 60.0:.0f} min of the protocol on {args.cores} cores: "
-        f"{verdict} the {args.minutes:g} min target"
+        f"the march alone takes {floor_s / 60.0:.0f} min of the protocol on {args.cores} cores "
+        f"(perfect scaling assumed): {verdict} the {args.minutes:g} min target"
     )
 
 

@@ -13,9 +13,11 @@ ARCHIVE = ROOT / "docs" / "results" / "taric-full-2026-12-16.tar.gz"
 
 def test_readme_tables_are_remade_from_the_committed_run(tmp_path):
     with tarfile.open(ARCHIVE) as archive:
-        archive.extractall(tmp_path, filter="data")
+        # The "data" filter (no absolute paths, links out or devices) exists from Python 3.11.4.
+        safe = {"filter": "data"} if hasattr(tarfile, "data_filter") else {}
+        archive.extractall(tmp_path, **safe)
     run = tmp_path / "taric-full-2026-12-16"
-    assert sum(1 for _ in (run / "episodes.jsonl").open()) == 6000
+    assert len((run / "episodes.jsonl").read_text().splitlines()) == 6000
     write_report(run, figures=False, iou_views=0)
     readme = (ROOT / "README.md").read_text()
     for name in ("table_main.md", "table_ablation.md", "table_diagnostics.md"):

@@ -4,15 +4,15 @@
 
 The full protocol is 6000 units (2 scenes x 100 episodes x 3 seeds x 10 methods, 3000 per scene).
 Each unit makes one perception update (a rendered frame, ``SimPerception``, then ~3 guidance and ~29
-control steps) every 2.8 s of simulated time, and most units run to their time budget. The mean
-number of updates per unit of each scene is read from a run folder's ``episodes.jsonl`` (``--run``;
-a finished or partial run; its ``run.json`` also gives the camera, range, platform and scenes to
-time), else it is the mean over the 6000 units of our full run
-(2026-12-16): Wild 1052, Suburban 558.
+control steps) every ~2.9 s of simulated time (the 2.8 s period with its jitter), and most units run
+to their time budget. The mean number of updates per unit of each scene is read from a run folder's
+``episodes.jsonl`` (``--run``; a finished or partial run, whose ``run.json`` and episode sets also
+give the camera, range, platform, scenes and start views), else it is the mean over the 6000 units
+of our full run (2026-12-16): Wild 1052, Suburban 558.
 
 The script times, with ``Renderer(threads=1)`` (what each benchmark worker uses) at the paper's
-640 x 480 on the episodes' start views of each scene (``sample_episodes(..., seed=0)``; per view the best of
-``--repeats`` renders, interleaved):
+640 x 480, on the start views of the first ``--poses`` episodes of each scene's benchmark set (the
+run's, else the default generated one; per view the best of ``--repeats`` renders, interleaved):
 
 * the frame as the benchmark renders it (depth and labels, ``rgb=False``);
 * **the march alone**: the same kernel with ``_fill`` a no-op, so the column DDA, the y-buffer
@@ -45,12 +45,12 @@ import numba
 import numpy as np
 
 import taric.sim.render as render_module
-from taric.eval.runner import BenchmarkConfig, config_from_run
+from taric.eval.episode_sets import make_episode_set
+from taric.eval.runner import BenchmarkConfig, config_from_run, run_episode_set
 from taric.geometry import pose_from_xy_yaw
 from taric.sim.episode import camera_from_base_pose
-from taric.sim.episodes import sample_episodes
+from taric.sim.world import World
 
-SCENES = ("wild", "suburban")
 UNITS_PER_SCENE = 100 * 3 * 10
 DEFAULT_UPDATES = {"wild": 1052.0, "suburban": 558.0}
 
@@ -83,12 +83,16 @@ def updates_per_unit(run: Path | None) -> tuple[dict[str, float], str]:
     return means, f"{len(rows)} units of {run}"
 
 
-def start_views(config: BenchmarkConfig, scene: str, count: int) -> tuple[object, list[np.ndarray]]:
-    """The world and the camera poses of the first ``count`` episodes' starts (generated set)."""
+def start_views(
+    config: BenchmarkConfig, scene: str, count: int, run: Path | None
+) -> tuple[World, list[np.ndarray]]:
+    """The world and the camera poses at the starts of the first ``count`` episodes of the scene's
+    benchmark set: the run's (``run``), else the one the benchmark generates."""
     world = config.scene.load(scene)
-    episodes = sample_episodes(
-        world, config.platform, count, seed=config.episode_set.seed, config=config.episode
-    )
+    if run is not None:
+        episodes = run_episode_set(run, scene, config.platform).head(count)
+    else:
+        episodes = make_episode_set(world, config.platform, count, config.episode_set).episodes
     views = []
     for episode in episodes:
         x, y, yaw = episode.start_xy_yaw
@@ -153,7 +157,7 @@ def main() -> None:
     march = march_only_module()
     floor_s = 0.0
     for scene in scenes:
-        world, views = start_views(config, scene, args.poses)
+        world, views = start_views(config, scene, args.poses, args.run)
         renderers = (
             render_module.Renderer(world, camera, max_range_m=range_m, threads=1),
             march.Renderer(world, camera, max_range_m=range_m, threads=1),

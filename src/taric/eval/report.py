@@ -556,7 +556,8 @@ def write_report(
         unknown = sorted(set(seeds) - set(present))
         if not seeds or unknown:
             raise ValueError(f"seeds must be some of the run's seeds {present}, actual value: {list(seeds)}")
-        records = [r for r in records if r["seed"] in set(seeds)]
+        wanted = set(seeds)
+        records = [r for r in records if r["seed"] in wanted]
     out = ReportOutput(Path(out_dir) if out_dir is not None else run_dir / "report")
     out.out_dir.mkdir(parents=True, exist_ok=True)
     scenes = [s for s in config.scenes if any(r["scene"] == s for r in records)] or list(config.scenes)

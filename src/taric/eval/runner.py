@@ -838,11 +838,15 @@ def _compare(store: ResultStore, record: dict, out_dir: Path, recorded_environme
         return
     shown = "; ".join(f"{k}: {stored.get(k)!r} -> {record.get(k)!r}" for k in fields[:6])
     here = environment()
-    changed = [
-        f"{k} {recorded_environment.get(k)!r} -> {here[k]!r}"
-        for k in sorted(here)
-        if recorded_environment is not None and recorded_environment.get(k) != here[k]
-    ]
+    changed = (  # None: a run.json written before environments were recorded
+        []
+        if recorded_environment is None
+        else [
+            f"{k} {recorded_environment.get(k)!r} -> {v!r}"
+            for k, v in sorted(here.items())
+            if recorded_environment.get(k) != v
+        ]
+    )
     cause = (
         "the code behaves differently from the code that wrote this run"
         if not changed

@@ -427,3 +427,36 @@ def test_every_method_runs_a_short_simulated_episode(world: World, name: str) ->
     assert {s.mode for s in result.steps} <= modes
     again, _ = run()
     assert [s.xy_m for s in again.steps] == [s.xy_m for s in result.steps]  # same seeds, same episode
+
+
+def test_grounded_guidance_carries_the_cues_the_grounding_and_the_profile() -> None:
+    from types import SimpleNamespace
+
+    from taric.reading import grounded_guidance
+    from taric.traversability import TraversabilityConfig, TraversabilityProfile
+
+    profile = TraversabilityProfile(4, TraversabilityConfig(n_sectors=4))
+    profile.update(np.array([0.9, 0.2, 0.8, 1.0]))
+    cues = SimpleNamespace(stamp_s=12.5, visible=True, focus_px=np.array([320.0, 200.0]), perception_ok=False)
+    traversable = profile.traversable_mask()
+    g = grounded_guidance(cues, "goal", 0.3, (0.25, False, None), profile, traversable)
+    assert (g.stamp_s, g.visible, g.mode, g.bearing_rad, g.heading_rad) == (12.5, True, "goal", 0.3, 0.25)
+    assert (g.turn_in_place, g.turn_target_rad, g.perception_ok) == (False, None, False)
+    np.testing.assert_array_equal(g.focus_px, [320.0, 200.0])
+    np.testing.assert_array_equal(g.sector_mean, profile.mean)
+    np.testing.assert_array_equal(g.sector_std, profile.std)
+    assert g.traversable is traversable and g.memory_mean is None and g.cone_half_angle_rad is None
+    turning = grounded_guidance(
+        cues,
+        "memory",
+        1.2,
+        (None, True, 1.0),
+        profile,
+        traversable,
+        memory_mean=np.zeros(3),
+        memory_uncertainty=2.0,
+        cone_half_angle_rad=0.4,
+    )
+    assert turning.heading_rad is None and turning.turn_in_place and turning.turn_target_rad == 1.0
+    assert (turning.memory_uncertainty, turning.cone_half_angle_rad) == (2.0, 0.4)
+    np.testing.assert_array_equal(turning.memory_mean, np.zeros(3))

@@ -56,7 +56,7 @@ from taric.cues import image_box, tile_boxes
 from taric.geometry import PinholeCamera, camera_yaw, check_pose, relative_to_camera, wrap_angle
 from taric.memory import CueMemory, ParticleCueMemory, cone_half_angle_rad
 from taric.memory2d import RobotCentricMemory
-from taric.reading import PerceptionResult, parse_phrases, perceive_frame, read_cues
+from taric.reading import PerceptionResult, grounded_guidance, parse_phrases, perceive_frame, read_cues
 from taric.traversability import DetourGrounding, TraversabilityProfile, ground_bearing, sector_centers_rad
 from taric.types import Guidance, Mode, Observation, Phrases
 
@@ -293,22 +293,16 @@ class TaricNavigator:
                 bearing, traversable, None, state.world_from_cam, may_end_detour=False
             )
         self._stale_views.commanded(heading, turn, target)
-        return Guidance(
-            stamp_s=state.stamp_s,
-            visible=state.visible,
-            mode=mode,
-            bearing_rad=bearing,
-            heading_rad=heading,
-            turn_in_place=turn,
-            turn_target_rad=target,
-            focus_px=state.focus_px,
+        return grounded_guidance(
+            state,
+            mode,
+            bearing,
+            (heading, turn, target),
+            self.profile,
+            traversable,
             memory_mean=self.memory.mean,  # a copy, or None
             memory_uncertainty=self.memory.uncertainty,
             cone_half_angle_rad=cone,
-            traversable=traversable,
-            sector_mean=self.profile.mean,
-            sector_std=self.profile.std,
-            perception_ok=state.perception_ok,
         )
 
     def _memory_bearing(self, world_from_base: NDArray[np.float64]) -> float | None:

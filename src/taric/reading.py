@@ -14,11 +14,15 @@ Three plain functions of the core, used by ``TaricNavigator`` and by every polic
   (the top exploration tile's centre ray; a reference's override where one is given; with
   exploration cues switched off, the unstable top-tile guess of the goal pyramid; straight ahead
   when nothing could be read).
+* ``grounded_guidance(cues, mode, bearing, grounded, profile)``: the per-step interface (paper
+  Eq. 8: ``visible_t``, the executable heading, the focus pixel) of a frame's cues with the
+  heading a method grounded, the sector profile and, for a method with a memory, its readout.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,9 +31,17 @@ from taric.config import CueConfig, TaricConfig
 from taric.cues import exploration_cue, goal_cue, image_box, pixel_bearing
 from taric.geometry import PinholeCamera, camera_yaw
 from taric.perception.base import Perception
-from taric.types import Observation, Phrases, check_scores
+from taric.traversability import TraversabilityProfile
+from taric.types import Guidance, Mode, Observation, Phrases, check_scores
 
-__all__ = ["FrameCues", "PerceptionResult", "parse_phrases", "perceive_frame", "read_cues"]
+__all__ = [
+    "FrameCues",
+    "PerceptionResult",
+    "grounded_guidance",
+    "parse_phrases",
+    "perceive_frame",
+    "read_cues",
+]
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -195,4 +207,53 @@ def read_cues(result: PerceptionResult, camera: PinholeCamera, cues: CueConfig) 
         focus_px=goal.top_px if visible else None,
         fine_scores=None if result.pyramid_scores is None else np.asarray(result.pyramid_scores[2]),
         perception_ok=not result.failures,
+    )
+
+
+class _StepCues(Protocol):
+    """What ``grounded_guidance`` reads of a step's cues (``FrameCues`` or a method's own state)."""
+
+    @property
+    def stamp_s(self) -> float: ...
+    @property
+    def visible(self) -> bool: ...
+    @property
+    def focus_px(self) -> NDArray[np.float64] | None: ...
+    @property
+    def perception_ok(self) -> bool: ...
+
+
+def grounded_guidance(
+    cues: _StepCues,
+    mode: Mode,
+    bearing_rad: float | None,
+    grounded: tuple[float | None, bool, float | None],
+    profile: TraversabilityProfile,
+    traversable: NDArray[np.bool_],
+    *,
+    memory_mean: NDArray[np.float64] | None = None,
+    memory_uncertainty: float | None = None,
+    cone_half_angle_rad: float | None = None,
+) -> Guidance:
+    """The ``Guidance`` of one step: the cues' stamp, gate, focus pixel and perception status, the
+    ``mode`` and ``bearing_rad`` that drove it, ``grounded`` = (executable heading or None, turn in
+    place, turn target) as the method's grounding returned it, the sector profile's mean and std
+    with its ``traversable`` mask, and the memory readout of a method that keeps one."""
+    heading, turn, target = grounded
+    return Guidance(
+        stamp_s=cues.stamp_s,
+        visible=cues.visible,
+        mode=mode,
+        bearing_rad=bearing_rad,
+        heading_rad=heading,
+        turn_in_place=turn,
+        turn_target_rad=target,
+        focus_px=cues.focus_px,
+        memory_mean=memory_mean,
+        memory_uncertainty=memory_uncertainty,
+        cone_half_angle_rad=cone_half_angle_rad,
+        traversable=traversable,
+        sector_mean=profile.mean,
+        sector_std=profile.std,
+        perception_ok=cues.perception_ok,
     )

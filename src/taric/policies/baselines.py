@@ -66,7 +66,7 @@ from taric.geometry import PinholeCamera, camera_yaw, check_pose, relative_to_ca
 from taric.navigator import NavigatorStats, StaleViewFilter
 from taric.perception.base import Perception
 from taric.policies.base import Policy, PolicyStats
-from taric.reading import FrameCues, PerceptionResult, read_cues
+from taric.reading import FrameCues, PerceptionResult, grounded_guidance, read_cues
 from taric.traversability import (
     DetourGrounding,
     TraversabilityProfile,
@@ -165,23 +165,7 @@ class _BaselinePolicy(Policy):
         traversable = self._profile.traversable_mask()
         heading, turn, target = self._ground(bearing, traversable, cues.world_from_cam)
         self._stale_views.commanded(heading, turn, target)
-        return Guidance(
-            stamp_s=cues.stamp_s,
-            visible=cues.visible,
-            mode=mode,
-            bearing_rad=bearing,
-            heading_rad=heading,
-            turn_in_place=turn,
-            turn_target_rad=target,
-            focus_px=cues.focus_px,
-            memory_mean=None,
-            memory_uncertainty=None,
-            cone_half_angle_rad=None,
-            traversable=traversable,
-            sector_mean=self._profile.mean,
-            sector_std=self._profile.std,
-            perception_ok=cues.perception_ok,
-        )
+        return grounded_guidance(cues, mode, bearing, (heading, turn, target), self._profile, traversable)
 
     @property
     def stats(self) -> PolicyStats:

@@ -169,6 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
                 action.help = "(default: %(default)s)"
         if sub.description is None:
             help_text = next(a.help for a in commands._choices_actions if a.dest == sub.prog.split()[-1])
+            assert help_text is not None  # every command above is added with a help
             sub.description = help_text[0].upper() + help_text[1:] + "."
     return parser
 

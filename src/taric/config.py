@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
-from typing import Literal
+from typing import Literal, TypedDict
 
 __all__ = [
     "PLATFORM_TAU_TRAV",
@@ -281,7 +281,16 @@ class MemoryConfig:
         return cls(**{**PAPER_MEMORY, **overrides})  # type: ignore[arg-type]
 
 
-PAPER_MEMORY: dict[str, object] = {
+class _PaperMemoryFields(TypedDict):
+    """The types of ``PAPER_MEMORY``'s entries, so that ``replace(memory, **PAPER_MEMORY)`` type-checks."""
+
+    bootstrap: Literal["robust", "paper"]
+    regularised_resampling: bool
+    outlier_gating: bool
+    negative_evidence: bool
+
+
+PAPER_MEMORY: _PaperMemoryFields = {
     "bootstrap": "paper",
     "regularised_resampling": False,
     "outlier_gating": False,

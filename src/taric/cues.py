@@ -57,7 +57,9 @@ def tile_boxes(region: ArrayLike, rows: int, cols: int) -> NDArray[np.float64]:
     """Split ``region`` (u0, v0, u1, v1) into a rows x cols grid; (rows*cols, 4), row-major."""
     box = np.asarray(region, dtype=np.float64)
     if box.shape != (4,) or not np.all(np.isfinite(box)) or box[2] <= box[0] or box[3] <= box[1]:
-        raise ValueError(f"region must be a finite (u0, v0, u1, v1) with u1 > u0, v1 > v0, actual: {region}")
+        raise ValueError(
+            f"region must be a finite (u0, v0, u1, v1) with u1 > u0, v1 > v0, actual: {region!s}"
+        )
     if rows < 1 or cols < 1:
         raise ValueError(f"rows and cols must be >= 1, actual values: {rows}, {cols}")
     return _tile_boxes(tuple(box.tolist()), int(rows), int(cols)).copy()

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 from PIL import Image
 
 from taric.config import TaricConfig
@@ -157,7 +158,9 @@ def run_sim_demo(
         progress.close()
         if logger is not None:
             logger.close()
-    picks = np.linspace(0, len(views) - 1, min(_EGO_VIEWS, len(views))).round().astype(int) if views else []
+    picks: NDArray[np.int_] | list[int] = (
+        np.linspace(0, len(views) - 1, min(_EGO_VIEWS, len(views))).round().astype(int) if views else []
+    )
     goal = world.objects[record.goal_index]
     figure = plot_episode(
         world,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,6 +42,10 @@ _EYE3 = np.eye(3)
 _EYE3.setflags(write=False)
 
 
+@overload
+def wrap_angle(angle_rad: float) -> float: ...
+@overload
+def wrap_angle(angle_rad: ArrayLike) -> NDArray[np.float64] | float: ...
 def wrap_angle(angle_rad: ArrayLike) -> NDArray[np.float64] | float:
     """Wrap angles to [-pi, pi)."""
     wrapped = (np.asarray(angle_rad, dtype=np.float64) + math.pi) % (2.0 * math.pi) - math.pi

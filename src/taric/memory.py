@@ -434,7 +434,9 @@ class ParticleCueMemory:
         radius_m = self._config.release_radius_m
         if not self._config.negative_evidence or radius_m is None or self._particles is None:
             return False
-        mean = self._compute_readout()[0]
+        readout = self._compute_readout()
+        assert readout is not None  # particles and weights are set together
+        mean = readout[0]
         offset = mean - pose[:3, 3]
         in_cam = pose[:3, :3].T @ offset
         if in_cam[2] <= _IN_FRONT_Z_M or math.hypot(offset[0], offset[1]) > radius_m:

@@ -244,6 +244,7 @@ class TaricNavigator:
         self.profile.update_facing(result.sector_scores, camera_yaw(world_from_cam), self._reset_yaw_rad)
         if visible:
             self.stats.visible_steps += 1
+            assert frame.focus_px is not None  # read_cues sets it exactly when visible
             self._observe_memory(frame.focus_px, obs)
 
         self._state = _CueState(
@@ -274,7 +275,9 @@ class TaricNavigator:
         traversable = self.profile.traversable_mask()
         cone = None
         mode: Mode
+        bearing: float | None
         if state.visible:
+            assert state.goal_bearing_rad is not None  # read_cues sets it exactly when visible
             mode, bearing = "goal", state.goal_bearing_rad
         else:
             bearing = self._memory_bearing(base)
@@ -282,7 +285,9 @@ class TaricNavigator:
             if bearing is None:
                 bearing = state.fallback_bearing_rad
         if mode == "memory":
-            cone = cone_half_angle_rad(self.memory.uncertainty, self.config.memory)
+            uncertainty = self.memory.uncertainty
+            assert uncertainty is not None  # a memory bearing means a belief, which has one
+            cone = cone_half_angle_rad(uncertainty, self.config.memory)
         heading, turn, target = self._ground(bearing, traversable, cone, state.world_from_cam)
         if mode == "memory" and heading is None and not turn:
             # the memory's cone is blocked in this view: a detour on the memory bearing's side,

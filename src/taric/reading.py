@@ -175,6 +175,7 @@ def read_cues(result: PerceptionResult, camera: PinholeCamera, cues: CueConfig) 
     if result.pyramid_scores is not None:
         goal = goal_cue(*result.pyramid_scores, result.region, cues)
     visible = goal is not None and goal.visible
+    focus = None if goal is None else goal.focus_px  # the top pixel when visible
     if result.exploration_bearing_rad is not None:  # a reference's override (field docstring)
         exploration = float(result.exploration_bearing_rad)
     elif result.exploration_scores is not None and result.exploration_boxes is not None:
@@ -190,9 +191,9 @@ def read_cues(result: PerceptionResult, camera: PinholeCamera, cues: CueConfig) 
         world_from_base=obs.world_from_base,
         goal_scored=goal is not None,
         visible=visible,
-        goal_bearing_rad=pixel_bearing(camera, world_from_cam, goal.top_px) if visible else None,
+        goal_bearing_rad=None if focus is None else pixel_bearing(camera, world_from_cam, focus),
         exploration_bearing_rad=float(exploration),
-        focus_px=goal.top_px if visible else None,
+        focus_px=focus,
         fine_scores=None if result.pyramid_scores is None else np.asarray(result.pyramid_scores[2]),
         perception_ok=not result.failures,
     )

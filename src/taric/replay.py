@@ -399,14 +399,18 @@ class _Replayer:
         """Run the pending frame and the guidance ticks that odometry up to ``now_s`` allows, in
         time order (a frame before a tick at the same stamp)."""
         while True:
-            image_due = self.pending is not None and self.pending.stamp_s <= now_s
-            tick_due = self.next_tick_s is not None and self.next_tick_s <= now_s + _EPS_S
-            if image_due and (not tick_due or self.pending.stamp_s <= self.next_tick_s):
-                pending, self.pending = self.pending, None
+            pending, next_tick_s = self.pending, self.next_tick_s
+            due_tick_s = next_tick_s if next_tick_s is not None and next_tick_s <= now_s + _EPS_S else None
+            if (
+                pending is not None
+                and pending.stamp_s <= now_s
+                and (due_tick_s is None or pending.stamp_s <= due_tick_s)
+            ):
+                self.pending = None
                 self.perceive(pending)
-            elif tick_due:
-                self.tick(self.next_tick_s)
-                self.next_tick_s += self.config.guidance_period_s
+            elif due_tick_s is not None:
+                self.tick(due_tick_s)
+                self.next_tick_s = due_tick_s + self.config.guidance_period_s
             else:
                 return
 
@@ -428,6 +432,7 @@ class _Replayer:
         rgb = self.decode(pending)
         camera = camera_for_image(self.camera, rgb.shape[1], rgb.shape[0])
         navigator = self.navigator or self.start(camera, normalize_frame(pending.msg.header.frame_id))
+        assert self.base_from_cam is not None  # from the flags, or resolved by start()
         if camera != navigator.camera:
             raise ValueError(
                 f"image size changed during the bag: {rgb.shape[1]}x{rgb.shape[0]} at "
@@ -452,6 +457,7 @@ class _Replayer:
         world_from_base = self.odometry.lookup(t_s, self.config.odom_tolerance_s)
         if world_from_base is None:  # an odometry gap: nothing to read out at
             return
+        assert self.navigator is not None  # ticks begin at the first perceived frame
         guidance = self.navigator.guide(world_from_base)
         self.rows.append(_row(t_s, world_from_base, guidance))
         self.counts["guidance_steps"] += 1
@@ -594,7 +600,10 @@ def _write(out: Path, replayer: _Replayer, sink: _RerunSink) -> ReplayResult:
         writer = csv.DictWriter(handle, fieldnames=CSV_COLUMNS)
         writer.writeheader()
         writer.writerows(replayer.rows)
-    stats = replayer.navigator.stats
+    navigator, base_from_cam = replayer.navigator, replayer.base_from_cam
+    # run() raised unless a frame was perceived, which started the navigator and set the mounting
+    assert navigator is not None and base_from_cam is not None
+    stats = navigator.stats
     navigator_stats = {
         "steps": stats.steps,
         "visible_steps": stats.visible_steps,
@@ -608,17 +617,17 @@ def _write(out: Path, replayer: _Replayer, sink: _RerunSink) -> ReplayResult:
         rows=replayer.rows,
         counts=dict(replayer.counts),
         camera_source=replayer.camera_source,
-        base_from_cam=replayer.base_from_cam,
-        camera=replayer.navigator.camera,
+        base_from_cam=base_from_cam,
+        camera=navigator.camera,
         navigator_stats=navigator_stats,
     )
     summary = {
         "counts": result.counts,
         "navigator": navigator_stats,
         "camera_source": result.camera_source,
-        "base_from_cam": result.base_from_cam.round(9).tolist(),
+        "base_from_cam": base_from_cam.round(9).tolist(),
         "camera": vars(result.camera) if result.camera else None,
-        "phrases": vars(replayer.navigator.phrases) if replayer.navigator.phrases else None,
+        "phrases": vars(navigator.phrases) if navigator.phrases else None,
         "config": {k: v for k, v in vars(replayer.config).items() if k not in ("base_from_cam",)},
         "rrd": None if sink.path is None else str(sink.path),
     }

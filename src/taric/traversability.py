@@ -260,6 +260,7 @@ class DetourGrounding:
         if soft:
             return None, False, None
         self.latch(rel)
+        assert self.side is not None  # latch sets it when no detour was latched
         return None, True, float(wrap_angle(cam_yaw + self.side * self.hfov_rad))
 
 

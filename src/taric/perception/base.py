@@ -37,11 +37,11 @@ class Perception(ABC):
     @abstractmethod
     def score_tiles(
         self, obs: Observation, boxes_px: NDArray[np.float64], phrase: str
-    ) -> NDArray[np.float64]:
+    ) -> NDArray[np.float64] | None:
         """Relevance of each box (N, 4) = (u0, v0, u1, v1) in pixels to ``phrase``; (N,) in [0, 1]."""
 
     @abstractmethod
-    def score_sectors(self, obs: Observation, n_sectors: int) -> NDArray[np.float64]:
+    def score_sectors(self, obs: Observation, n_sectors: int) -> NDArray[np.float64] | None:
         """Near-field traversability of each heading sector, index 0 leftmost; (n_sectors,) in [0, 1].
 
         Sector geometry: ``taric.traversability.sector_columns_px(obs.camera, n_sectors)``.

@@ -40,7 +40,7 @@ import math
 import re
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -362,8 +362,9 @@ def _from_rows(rows: list, n: int, depth: int) -> _Raw | str:
     if len(rows) >= n and all(len(row) == 2 for row in rows):
         indices = [_index_of(row[0]) for row in rows]
         if all(index is not None for index in indices):
+            known = cast(list[int], indices)  # none is None: checked just above
             return _from_indexed(
-                list(zip(indices, [row[1] for row in rows], strict=True)), n, "index-score pairs"
+                list(zip(known, [row[1] for row in rows], strict=True)), n, "index-score pairs"
             )
     flat = [entry for row in rows for entry in row]
     if len(flat) == n:
@@ -386,7 +387,8 @@ def _from_objects(objects: list[dict], n: int) -> _Raw | str:
         return _positional(scores, n, ("list of objects",))
     if any(index is None for index in indices):
         return "some objects have no usable index"
-    return _from_indexed(list(zip(indices, scores, strict=True)), n, "list of objects")
+    known = cast(list[int], indices)  # none is None: checked just above
+    return _from_indexed(list(zip(known, scores, strict=True)), n, "list of objects")
 
 
 def _from_dict(obj: dict, n: int, depth: int) -> _Raw | str:

@@ -158,6 +158,7 @@ class QwenLocalPerception(VLMPerception):
         self.temperature = float(temperature)
         self.max_new_tokens = max_new_tokens
         if model is None:
+            assert model_id_or_path is not None  # the ValueError above: no model, then an id or path
             model = self._load_model(transformers, model_id_or_path, device, dtype)
         if tokenizer is None:
             tokenizer = transformers.AutoTokenizer.from_pretrained(model_id_or_path)

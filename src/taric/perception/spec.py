@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 from taric.perception.base import Perception
 
@@ -41,7 +42,7 @@ class VLMSpec:
     """Seconds per model call (openai)."""
     max_retries: int = 2
     """Retries with backoff per call (openai)."""
-    strategy: str = "overlay"
+    strategy: Literal["overlay", "crops"] = "overlay"
     """``"overlay"``: a numbered grid on one image per question (3 calls a step); ``"crops"``: one
     image per tile (``taric.perception.vlm.VLMConfig.strategy``)."""
     device: str = "cpu"
@@ -91,6 +92,7 @@ def make_perception(spec: VLMSpec) -> Perception:
     if spec.backend == "openai":
         from taric.perception.openai_backend import OpenAIPerception
 
+        assert spec.base_url is not None  # __post_init__ requires it for the openai backend
         return OpenAIPerception(
             base_url=spec.base_url,
             model=spec.model,

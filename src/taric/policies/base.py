@@ -88,6 +88,7 @@ class Policy(ABC):
     def perceive(self, obs: Observation) -> PerceptionResult:
         """The model calls on one frame (``taric.reading.perceive_frame``), identical for every method."""
         self._front_end(obs)
+        assert self.phrases is not None  # _front_end raised otherwise
         return perceive_frame(self.perception, obs, self.phrases, self.config, self._exploration_boxes)
 
     def act(self, obs: Observation) -> Guidance:

@@ -146,6 +146,7 @@ class _BaselinePolicy(Policy):
             self._stats.modes[guidance.mode] += 1
             return guidance
         self._stats.visible_steps += int(cues.visible)
+        assert self._profile is not None  # _check_result raised unless the camera, so it, is known
         self._profile.update_facing(
             result.sector_scores, camera_yaw(cues.world_from_cam), self._reset_yaw_rad
         )

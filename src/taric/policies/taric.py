@@ -30,15 +30,18 @@ class TaricPolicy(Policy):
 
     def _on_camera(self, camera: PinholeCamera) -> None:
         self._navigator = TaricNavigator(self.config, self.perception, camera, self.rng)
+        assert self.phrases is not None  # the camera comes with an observation, after reset()
         self._navigator.reset(self.phrases)
 
     def _on_reset(self) -> None:
         if self._navigator is not None:
+            assert self.phrases is not None  # reset() set them before this hook
             self._navigator.reset(self.phrases)
 
     def update(self, result: PerceptionResult) -> Guidance:
         """``TaricNavigator.update``: cues -> traversability -> 3D memory -> guidance."""
         self._check_result(result)
+        assert self._navigator is not None  # _check_result raised unless the camera, so it, is known
         return self._navigator.update(result)
 
     def guide(self, world_from_base: NDArray[np.float64]) -> Guidance:

@@ -43,7 +43,11 @@ DRIVE, TURN_IN_PLACE, STOP = 0, 1, 2
 class OutdoorVLNEnv(gym.Env):
     """Long-range outdoor VLN in a Wild or Suburban world (see the module docstring)."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 1}
+    # gymnasium's Env annotates metadata as an instance attribute, though it is a class one
+    metadata: ClassVar[dict[str, Any]] = {  # type: ignore[misc]
+        "render_modes": ["rgb_array"],
+        "render_fps": 1,
+    }
 
     def __init__(
         self,
@@ -104,7 +108,7 @@ class OutdoorVLNEnv(gym.Env):
         )
         self._t_s, self._tick = 0.0, 0
         self._stop = StopRule(self.world, self.episode, self.config)
-        self._stop.note(tuple(float(v) for v in self._robot.gt[:2]))
+        self._stop.note((float(self._robot.gt[0]), float(self._robot.gt[1])))
         self._distance = self._distance_now()
         return self._observation(), self._info(termination=None)
 
@@ -128,7 +132,7 @@ class OutdoorVLNEnv(gym.Env):
                     termination = "success"
                     break
             if termination is None:
-                self._stop.note(tuple(float(v) for v in self._robot.gt[:2]))
+                self._stop.note((float(self._robot.gt[0]), float(self._robot.gt[1])))
                 if self._stop.stuck():
                     termination = "stuck"
         distance = self._distance_now()
@@ -176,18 +180,26 @@ class OutdoorVLNEnv(gym.Env):
             stop=mode == STOP,
         )
 
+    # the helpers below run after reset(), which made the robot
+
     def _camera_pose(self) -> np.ndarray:
+        assert self._robot is not None
         return camera_from_base_pose(self._robot.world_from_base, self.config.camera_height_m)
 
     def _observation(self) -> dict[str, np.ndarray]:
-        self._rgb = self.renderer.render(self._camera_pose()).rgb
-        return {"rgb": self._rgb, "odom": self._robot.odom.astype(np.float64).copy()}
+        assert self._robot is not None
+        rgb = self.renderer.render(self._camera_pose()).rgb
+        assert rgb is not None  # a colour render (not rgb=False)
+        self._rgb = rgb
+        return {"rgb": rgb, "odom": self._robot.odom.astype(np.float64).copy()}
 
     def _distance_now(self) -> float:
+        assert self._robot is not None
         goal_xy = np.asarray(self.world.objects[self.episode.goal_index].position_m[:2])
         return float(np.linalg.norm(self._robot.gt[:2] - goal_xy))
 
     def _info(self, termination: str | None) -> dict[str, Any]:
+        assert self._robot is not None
         return {
             "instruction": self.episode.instruction,
             "gt_pose": self._robot.gt.copy(),

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import re
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -138,7 +139,8 @@ class LandmarkCoverage:
         columns = [self.indices.index(i) for i in chosen]
         if not columns:
             return np.zeros(len(self.along_m), dtype=bool)
-        return (self.pixels[:, columns] >= min_px).any(axis=1)
+        # (S,): numpy's stubs type any(axis=...) as a scalar or an array, whatever the input's shape
+        return cast(NDArray[np.bool_], (self.pixels[:, columns] >= min_px).any(axis=1))
 
     def covered_share(self, chosen: list[int], min_px: int = MIN_LANDMARK_PX) -> float:
         """Share of the views (route length) covered by ``chosen``."""
@@ -233,7 +235,7 @@ def _side(world: World, route: Route, index: int) -> int:
     if len(cells) == 0 or len(dense) < 2:
         return 0
     distance = np.linalg.norm(dense[:, None, :] - cells[None, :: max(1, len(cells) // 64), :], axis=2)
-    at, cell = np.unravel_index(int(np.argmin(distance)), distance.shape)
+    at, cell = map(int, np.unravel_index(int(np.argmin(distance)), distance.shape))
     if distance[at, cell] <= 1.5:
         return 0
     tangent = dense[min(at + 1, len(dense) - 1)] - dense[max(at - 1, 0)]

@@ -1136,7 +1136,7 @@ def _sector_counts(depth, terrain, top, columns, near_min_m, near_max_m, reach_m
         for v in range(top, depth.shape[0]):
             for u in range(columns[i, 0], columns[i, 1]):
                 t = terrain[v, u]
-                d = np.float64(depth[v, u])
+                d: float = np.float64(depth[v, u])
                 d = np.inf if d != d else max(d, 0.0)
                 if t == SKY or d < near_min_m or d > near_max_m:
                     continue

@@ -152,7 +152,8 @@ class Renderer:
         self.world = world
         self.camera = camera
         self.max_range_m = float(max_range_m)
-        most = numba.config.NUMBA_NUM_THREADS
+        # numba.config sets NUMBA_NUM_THREADS through globals(), out of sight of a type checker
+        most = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
         if threads is not None and not (isinstance(threads, int) and 1 <= threads <= most):
             raise ValueError(f"threads must be None or an int in [1, {most}], actual value: {threads!r}")
         self.threads = threads

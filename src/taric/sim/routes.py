@@ -175,11 +175,11 @@ class _Grid:
 
     def centres(self, cells: NDArray[np.int64]) -> NDArray[np.float64]:
         """World (x, y) of (K, 2) (row, col) cells."""
-        cells = np.asarray(cells, dtype=np.float64).reshape(-1, 2)
+        rows_cols = np.asarray(cells, dtype=np.float64).reshape(-1, 2)
         return np.stack(
             [
-                self.origin_m[0] + (cells[:, 1] + 0.5) * self.resolution_m,
-                self.origin_m[1] + (cells[:, 0] + 0.5) * self.resolution_m,
+                self.origin_m[0] + (rows_cols[:, 1] + 0.5) * self.resolution_m,
+                self.origin_m[1] + (rows_cols[:, 0] + 0.5) * self.resolution_m,
             ],
             axis=-1,
         )

@@ -492,7 +492,7 @@ def _noise(rng: np.random.Generator, c: _Canvas, feature_m: float) -> NDArray[np
     return _upsample(rng.standard_normal((k, k)).astype(np.float32), c.n, step) / np.float32(151 / 315)
 
 
-def _bump(c: _Canvas, centre: ArrayLike, radius_m: float) -> NDArray[np.float32]:
+def _bump(c: _Canvas, centre: NDArray[np.float64], radius_m: float) -> NDArray[np.float32]:
     """exp(-d^2 / (2 r^2)) over the whole raster, d the distance to ``centre``."""
     x = ((np.arange(c.n) + 0.5) * c.cell_m).astype(np.float32)
     gx = np.exp(-((x - np.float32(centre[0])) ** 2) / np.float32(2 * radius_m**2))

@@ -187,7 +187,7 @@ class World:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.terrain.shape  # type: ignore[return-value]
+        return self.terrain.shape
 
     @property
     def size_m(self) -> tuple[float, float]:

@@ -151,6 +151,17 @@ def test_set_for_another_world_size_is_refused(tmp_path, world, episode_set):
         validate_episode_set(other, world)
 
 
+def test_set_with_the_world_size_but_no_cell_size_is_refused(tmp_path, world, episode_set):
+    # a file whose "world" gives size_m and no cell_m; this was a TypeError from math.isclose(None, ...)
+    path = save_episode_set(episode_set, tmp_path / "set.json")
+    data = json.loads(path.read_text())
+    data["world"]["cell_m"] = None
+    path.write_text(json.dumps(data))
+    assert load_episode_set(path).world_cell_m is None
+    with pytest.raises(ValueError, match=r"made for a world of .* with None m cells"):
+        load_episode_set(path, world)
+
+
 def test_constructor_refuses_mixed_or_repeated_episodes(world, episode_set):
     first = episode_set.episodes[0]
     with pytest.raises(ValueError, match="unique"):

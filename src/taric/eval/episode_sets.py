@@ -127,7 +127,7 @@ class EpisodeSet:
     platform: str
     episodes: tuple[Episode, ...]
     params: EpisodeSetParams | None = None
-    world_size_m: tuple[float, float] | None = None
+    world_size_m: tuple[float, ...] | None = None
     """(width, height) of the world the set was made for, m; None if unknown (a plain list)."""
     world_cell_m: float | None = None
     source: str = field(default="", compare=False)
@@ -375,6 +375,7 @@ def validate_episode_set(episode_set: EpisodeSet, world: World) -> None:
         if not bool(world.inside(xy)):
             raise ValueError(f"{name}: start {x:.1f}, {y:.1f} lies outside the world")
         row, col = world.cell_of(xy)
+        assert free is not None  # made when there are episodes
         if not bool(free[row, col]):
             raise ValueError(
                 f"{name}: start {x:.1f}, {y:.1f} is not on ground a {episode.platform} may occupy "
@@ -393,9 +394,11 @@ def _check_world(episode_set: EpisodeSet, world: World) -> None:
             f"the world is {world.name!r} seed {world.seed}"
         )
     size = tuple(float(v) for v in world.size_m)
+    cell_m = episode_set.world_cell_m
     if episode_set.world_size_m is not None and (
         not np.allclose(episode_set.world_size_m, size)
-        or not math.isclose(episode_set.world_cell_m, world.cell_m)
+        or cell_m is None  # the world's size without its cell size: not the same world either
+        or not math.isclose(cell_m, world.cell_m)
     ):
         raise ValueError(
             f"{where} was made for a world of {episode_set.world_size_m} m with {episode_set.world_cell_m} m "

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -228,7 +229,8 @@ def evaluate_backends(
     camera = config.camera()
     renderer = renderer or Renderer(world, camera, max_range_m=config.max_range_m)
     names = ([ORACLE] if oracle else []) + list(backends)
-    totals = {name: [0, 0, [], 0, []] for name in names}
+    # per backend: intersection, union, the views' IoU, failures, the calls' latencies
+    totals: dict[str, list[Any]] = {name: [0, 0, [], 0, []] for name in names}
     for number, (base, cam) in enumerate(views):
         frame = renderer.render(cam)
         region = near_field_region(frame, config)

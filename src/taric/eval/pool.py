@@ -21,6 +21,9 @@ from taric.sim.world import World
 
 if TYPE_CHECKING:
     from taric.eval.runner import BenchmarkConfig, PerceptionSpec, SceneSpec
+    from taric.perception.base import Perception
+    from taric.policies.base import Policy
+    from taric.sim.render import Renderer
 
 __all__ = ["PreparedUnit", "Task", "prepare_unit", "run_task", "warm_up"]
 
@@ -59,11 +62,11 @@ class PreparedUnit:
 
     world: World
     episode: Episode
-    policy: object
-    perception: object
+    policy: Policy
+    perception: Perception
     episode_rng: np.random.Generator
     episode_config: EpisodeConfig
-    renderer: object
+    renderer: Renderer
 
     def run(self, on_update: Callable | None = None) -> EpisodeResult:
         return run_episode(
@@ -83,8 +86,8 @@ class _WorkerCache:
 
     def __init__(self) -> None:
         self.worlds: dict[tuple, World] = {}
-        self.renderers: dict[tuple, object] = {}
-        self.vlm: dict[PerceptionSpec, object] = {}
+        self.renderers: dict[tuple, Renderer] = {}
+        self.vlm: dict[PerceptionSpec, Perception] = {}
 
     def world(self, spec: SceneSpec, scene: str) -> World:
         key = (scene, spec.seed, spec.size_m, spec.cell_m, spec.cache_dir)
@@ -92,7 +95,7 @@ class _WorkerCache:
             self.worlds[key] = spec.load(scene)
         return self.worlds[key]
 
-    def renderer(self, world: World, config: EpisodeConfig):
+    def renderer(self, world: World, config: EpisodeConfig) -> Renderer:
         from taric.sim.render import Renderer
 
         key = (id(world), config.image_width_px, config.image_height_px, config.hfov_deg, config.max_range_m)

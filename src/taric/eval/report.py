@@ -51,8 +51,10 @@ from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from taric.eval import metrics
 from taric.eval.runner import (
@@ -64,6 +66,9 @@ from taric.eval.runner import (
     run_episode_set,
     simulate_unit,
 )
+
+if TYPE_CHECKING:
+    from taric.perception.base import Perception
 
 __all__ = [
     "ABLATIONS",
@@ -160,7 +165,9 @@ def aggregate(
     return out
 
 
-def cfsr_curve(records: Iterable[dict], distances_m: Sequence[float]) -> dict[tuple[str, str], np.ndarray]:
+def cfsr_curve(
+    records: Iterable[dict], distances_m: Sequence[float] | NDArray[np.float64]
+) -> dict[tuple[str, str], np.ndarray]:
     """``{(scene, method): CFSR@D}`` for each D (mean over seeds; NaN where no seed has a failure)."""
     groups: dict[tuple[str, str], dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
     for r in records:
@@ -276,8 +283,10 @@ def _table(summary, scenes, rows, columns, first) -> tuple[str, str]:
     for m, label in rows:
         if references and m == references[0]:
             body.append(r"\midrule")  # the references' own group
-        cells = (format_cell(c, summary.get((s, m), {}).get(c), latex=True) for s in scenes for c in columns)
-        body.append(_latex(label) + " & " + " & ".join(cells) + r" \\")
+        latex_cells = (
+            format_cell(c, summary.get((s, m), {}).get(c), latex=True) for s in scenes for c in columns
+        )
+        body.append(_latex(label) + " & " + " & ".join(latex_cells) + r" \\")
     comments = [f"% {_CAPTION}"] + ([f"% {_REFERENCE_NOTE}"] if references else [])
     latex = "\n".join([*comments, *latex_head, *body, r"\bottomrule", r"\end{tabular}"]) + "\n"
     return markdown, latex
@@ -426,7 +435,10 @@ def _draw_map(ax, world, tracks: Sequence[_Track], goal_xy, *, colours=None, mar
                 colour = np.where(track.visible[:-1, None], [[0.1, 0.3, 1.0, 1.0]], [[0.9, 0.1, 0.1, 1.0]])
             else:
                 colour = colours[i]
-            ax.add_collection(LineCollection(segments, colors=colour, linewidths=2.0, label=track.label))
+            # matplotlib's stubs ask for a Sequence of segments; its (N, 2, 2) array form works the same
+            ax.add_collection(
+                LineCollection(segments, colors=colour, linewidths=2.0, label=track.label)  # type: ignore[arg-type]
+            )
         ax.plot(*xy[0], "o", color="white", markeredgecolor="black", markersize=8)
         if not track.success:
             ax.plot(*xy[-1], "x", color="black", markersize=12, markeredgewidth=3)
@@ -444,6 +456,7 @@ def _track(config: BenchmarkConfig, run_dir: Path | None, method: str, episode, 
     if run_dir is not None:
         saved = load_trajectory(run_dir, method, episode.scene, seed, episode.index)
     if saved is not None:
+        assert run_dir is not None  # saved was read from it
         xy, visible = saved["xy_m"], saved["visible"].astype(bool)
         key = (method, episode.scene, episode.index, seed)
         records = [
@@ -576,7 +589,7 @@ def write_report(
     seed: int | None = None,
     figures: bool = True,
     iou_views: int = 12,
-    iou_backends: Mapping[str, object] | None = None,
+    iou_backends: Mapping[str, Perception] | None = None,
     scene_cache_dir: str | Path | None = None,
     seeds: Sequence[int] | None = None,
 ) -> ReportOutput:
@@ -719,7 +732,7 @@ def _episode_figures(config, run_dir, records, episode, seed, out: ReportOutput)
 
 
 def _iou(
-    config: BenchmarkConfig, scenes, n_views: int, extra: Mapping[str, object], out: ReportOutput
+    config: BenchmarkConfig, scenes, n_views: int, extra: Mapping[str, Perception], out: ReportOutput
 ) -> dict:
     from taric.config import PLATFORM_TAU_TRAV
     from taric.eval.iou import IoUConfig, evaluate_backends, iou_table, sample_views
@@ -740,7 +753,7 @@ def _iou(
     for scene in scenes:
         world = _world(config, scene)
         views = sample_views(world, config.platform, n_views, rng_for(0, 0, f"iou-{scene}"), iou_config)
-        backends = {
+        backends: dict[str, Perception] = {
             f"SimPerception ({profile})": SimPerception(
                 world, rng_for(0, 0, "iou-perception"), SimPerceptionConfig.profile(profile)
             ),

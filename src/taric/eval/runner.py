@@ -76,6 +76,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -235,10 +236,12 @@ class PerceptionSpec:
 
         if self.kind != "vlm":
             raise ValueError("a VLM spec needs a 'vlm' perception spec, this one is 'sim'")
-        o = dict(self.options)
+        # the flag values are untyped, and VLMSpec checks them: a missing backend or model is None,
+        # which it refuses with a ValueError naming the field
+        o: dict[str, Any] = dict(self.options)
         return VLMSpec(
-            backend=o.get("vlm"),
-            model=o.get("model"),
+            backend=o.get("vlm"),  # type: ignore[arg-type]
+            model=o.get("model"),  # type: ignore[arg-type]
             base_url=o.get("base_url"),
             api_key=self.api_key,
             timeout_s=o.get("timeout", 30.0),
@@ -544,7 +547,7 @@ def _progress(enabled: bool, total: int, initial: int):
 
 def _episode_set(
     out_dir: Path, config: BenchmarkConfig, world: World, progress: bool
-) -> tuple[EpisodeSet, Callable[[], None] | None]:
+) -> tuple[EpisodeSet, Callable[[], Path] | None]:
     """The set replayed for ``world`` (the user's file, else the run's copy, grown or generated as
     needed) and, when the run's copy must be (re)written, the call that writes it."""
     path = out_dir / "episodes" / f"{world.name}-{config.platform}.json"
@@ -575,7 +578,7 @@ def _episode_set(
     return episode_set, None
 
 
-def _saver(episode_set: EpisodeSet, path: Path) -> Callable[[], None]:
+def _saver(episode_set: EpisodeSet, path: Path) -> Callable[[], Path]:
     return lambda: save_episode_set(replace(episode_set, source=str(path)), path)
 
 

@@ -690,6 +690,7 @@ def pointcloud2_to_points(msg: Any) -> tuple[NDArray[np.float64], NDArray[np.flo
 def _stats_items(stats: Any) -> Iterable[tuple[str, Any]]:
     """Flat (key, value) pairs of a mapping, a dataclass or an object's public attributes;
     nested mappings (counters) become "key.sub"."""
+    items: Iterable[tuple[Any, Any]]
     if isinstance(stats, Mapping):
         items = stats.items()
     elif dataclasses.is_dataclass(stats) and not isinstance(stats, type):

@@ -227,6 +227,7 @@ class NodeCore:
                 width, height = int(msg.width), int(msg.height)
             else:  # a compressed one is decoded once for it
                 height, width = convert.compressed_image_to_rgb(msg).shape[:2]
+            assert self.camera_info is not None  # on_image starts it only once camera_info came
             camera = convert.camera_for_image(self.camera_info, width, height)
             self.base_from_cam = mount
             navigator = TaricNavigator(

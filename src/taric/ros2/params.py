@@ -41,7 +41,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypedDict
 
 from taric.config import PLATFORM_TAU_TRAV, TaricConfig
 
@@ -168,10 +168,17 @@ def _field_docs(cls: type) -> dict[str, str]:
     return docs
 
 
+class _Common(TypedDict):
+    """The ParamSpec fields ``_spec_for`` passes for every type."""
+
+    name: str
+    description: str
+
+
 def _spec_for(name: str, hint: Any, default: Any, description: str) -> ParamSpec:
     """The ParamSpec of one (non-dataclass) config field from its resolved type hint."""
     origin, args = typing.get_origin(hint), typing.get_args(hint)
-    common = {"name": name, "description": description}
+    common: _Common = {"name": name, "description": description}
     if hint is bool:
         return ParamSpec(type="bool", default=default, **common)
     if hint is int:
@@ -205,7 +212,7 @@ def _spec_for(name: str, hint: Any, default: Any, description: str) -> ParamSpec
 
 def _walk(config: Any, prefix: str = "") -> list[tuple[ParamSpec, Any]]:
     """(spec, value) of every leaf field of a (nested) config dataclass instance."""
-    cls = type(config)
+    cls: type = type(config)
     hints = typing.get_type_hints(cls)
     docs = _field_docs(cls)
     leaves: list[tuple[ParamSpec, Any]] = []
@@ -469,7 +476,7 @@ def node_settings_from_flat(flat: Mapping[str, Any]) -> NodeSettings:
     unknown = sorted(set(flat) - set(specs))
     if unknown:
         raise ValueError(f"unknown node parameters {unknown}; known: {sorted(specs)}")
-    kwargs = {}
+    kwargs: dict[str, Any] = {}  # values as spec.check passed them
     for name, spec in specs.items():
         value = spec.check(flat.get(name, spec.default))
         kwargs[name.replace(".", "_")] = tuple(value) if spec.type.endswith("_array") else value

@@ -47,6 +47,8 @@ def annotate_perception(result: PerceptionResult, guidance: Guidance, config: Ta
     image = Image.fromarray(np.ascontiguousarray(result.obs.rgb)).convert("RGB")
     draw = ImageDraw.Draw(image, "RGBA")
     font = ImageFont.load_default(size=max(10, image.height // 32))
+    # a sized font is a FreeType one (Pillow's wheels carry FreeType; without it this is a bitmap font)
+    assert isinstance(font, ImageFont.FreeTypeFont)
     if result.exploration_scores is not None and result.exploration_boxes is not None:
         top = set(
             exploration_cue(

@@ -86,7 +86,8 @@ def plot_episode(
     if len(positions) > 1:
         segments = np.stack([positions[:-1], positions[1:]], axis=1)
         colours = np.where(visible[:-1, None], [[0.1, 0.3, 1.0, 1.0]], [[0.9, 0.1, 0.1, 1.0]])
-        axes.add_collection(LineCollection(segments, colors=colours, linewidths=2.5))
+        # matplotlib's stubs ask for a Sequence of segments; its (N, 2, 2) array form works the same
+        axes.add_collection(LineCollection(segments, colors=colours, linewidths=2.5))  # type: ignore[arg-type]
     axes.plot(*positions[0], "o", color="white", markeredgecolor="black", markersize=10, label="start")
     axes.plot(*goal_xy, "*", color="gold", markeredgecolor="black", markersize=18, label="goal")
     if not success and len(positions):

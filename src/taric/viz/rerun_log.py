@@ -294,7 +294,7 @@ class RerunLogger:
         self._check_open()
         self.recording.set_time(self.timeline, duration=t_s)
 
-    def _log(self, entity: str, data: object, *, static: bool = False) -> None:
+    def _log(self, entity: str, data: rr.AsComponents, *, static: bool = False) -> None:
         self.recording.log(entity, data, static=static)
 
     def _clear(self, entity: str) -> None:

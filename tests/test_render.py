@@ -479,7 +479,7 @@ def scene(request: pytest.FixtureRequest) -> World:
 
 
 LABEL_DIGESTS = {
-    "wild": "7a15315d0297bccf3f59a3011725fa2f4643d0c33892b30bad3252e36ff3d6cd",
+    "wild": "41fb626c1ff7dd7822ad29c7af9adaf3c780324ad02c117d12313dd7ab1ae8bd",
     "suburban": "4a0dde46fd1a688905c88f31fe587d8c22d01fc6bd77872500286235a588e1e2",
 }
 """sha256 of the terrain, object and sky labels of every ``scene_poses`` view at 160x120 and

@@ -66,7 +66,7 @@ __all__ = [
 ]
 
 SCENES = ("wild", "suburban")
-GENERATOR_VERSION = 6
+GENERATOR_VERSION = 7
 """Bump on any change of a generator's output: it is part of the cache file name."""
 DEFAULT_CACHE_DIR = Path("~/.cache/taric/scenes")
 MIN_SIZE_M = 600.0
@@ -583,7 +583,7 @@ def _build_wild(c: _Canvas, rng: np.random.Generator) -> None:
     _wild_pois(c, nodes)
     _wild_distractors(c, rng, nodes, paths, lake_where, lake)
     _wild_landmarks(c, nodes, river, paths, lake_where, lake, rocks)
-    _tall_landmarks(c, rng, _wild_sites(nodes, paths), _WILD_TALL, min_spacing_m=80.0)
+    _tall_landmarks(c, rng, _wild_sites(nodes, paths), _WILD_TALL, min_spacing_m=50.0)
 
 
 def _wild_river(c: _Canvas, rng: np.random.Generator) -> _River:
@@ -884,9 +884,12 @@ class _Tall:
     extra: tuple[tuple[float, float], tuple[float, float], float] | None = None
 
 
-#: Wild's landmarks, 30 of them, 7-40 m: buildings in clearings (seen from the path close by and across
-#: meadows) and masts, towers and chimneys taller than the 6-18 m trees (seen over the canopy).
-#: No name shares a word with a goal ("red cabin door", "stone watchtower", "wooden pavilion").
+#: Wild's landmarks, 65 candidates (about 55 fit at 50 m spacing on the 1.6 km scene), 7-40 m: buildings
+#: in clearings (seen from the path close by and across meadows) and masts, towers and chimneys
+#: taller than the 6-18 m trees (seen over the canopy): a countryside's farms, chapels, mills, masts
+#: and follies, about one per 5 ha. No name shares a word with a goal ("red cabin door", "stone
+#: watchtower", "wooden pavilion"), and no two names end in the same word except the two towers
+#: (a name is matched whole or by its last two words).
 _WILD_TALL = (
     _Tall("radio mast", (2.0, 2.0), 32.0, (205, 205, 210), ("radio", "mast")),
     _Tall(
@@ -934,19 +937,55 @@ _WILD_TALL = (
     _Tall("pagoda", (8.0, 8.0), 18.0, (70, 100, 80), ("pagoda",)),
     _Tall("mausoleum", (8.0, 8.0), 9.0, (190, 190, 185), ("mausoleum",)),
     _Tall("forge", (8.0, 6.0), 7.0, (100, 80, 70), ("forge", "smithy"), ((2.0, 1.0), (1.5, 1.5), 14.0)),
+    _Tall("bell tower", (4.0, 4.0), 22.0, (215, 205, 180), ("bell", "tower")),
+    _Tall("watermill", (10.0, 8.0), 9.0, (205, 200, 185), ("watermill",)),
+    _Tall("firehouse", (12.0, 10.0), 8.0, (230, 200, 60), ("firehouse",), ((4.0, 3.0), (3.0, 3.0), 15.0)),
+    _Tall("clock tower", (4.0, 4.0), 20.0, (235, 225, 200), ("clock", "tower")),
+    _Tall("schoolhouse", (12.0, 9.0), 8.0, (240, 235, 220), ("schoolhouse", "school")),
+    _Tall("greenhouse", (14.0, 8.0), 7.0, (200, 230, 215), ("greenhouse",)),
+    _Tall("cider mill", (10.0, 8.0), 9.0, (215, 190, 120), ("cider", "mill")),
+    _Tall("bandstand", (7.0, 7.0), 7.0, (245, 245, 240), ("bandstand",)),
+    _Tall("triumphal arch", (10.0, 3.0), 14.0, (225, 220, 205), ("triumphal", "arch")),
+    _Tall("bronze statue", (4.0, 4.0), 9.0, (110, 120, 90), ("bronze", "statue")),
+    _Tall("weather radar", (5.0, 5.0), 18.0, (245, 245, 250), ("weather", "radar")),
+    _Tall("stupa", (9.0, 9.0), 14.0, (240, 235, 225), ("stupa",)),
+    _Tall("chalet", (10.0, 8.0), 9.0, (225, 210, 170), ("chalet",)),
+    _Tall("brewery", (16.0, 12.0), 11.0, (170, 150, 120), ("brewery",), ((5.0, 3.0), (2.5, 2.5), 22.0)),
+    _Tall("substation", (12.0, 10.0), 8.0, (160, 170, 175), ("substation",)),
+    _Tall("boathouse", (10.0, 8.0), 7.0, (60, 90, 140), ("boathouse",)),
+    _Tall("minaret", (3.0, 3.0), 28.0, (240, 240, 230), ("minaret",)),
+    _Tall("gatehouse", (10.0, 8.0), 10.0, (200, 195, 175), ("gatehouse",)),
+    _Tall("mine headframe", (6.0, 6.0), 25.0, (80, 80, 85), ("mine", "headframe")),
+    _Tall("pumphouse", (8.0, 6.0), 7.0, (180, 200, 210), ("pumphouse",)),
+    _Tall("abbey", (18.0, 12.0), 14.0, (205, 195, 170), ("abbey",), ((6.0, 0.0), (4.0, 4.0), 26.0)),
+    _Tall("satellite dish", (8.0, 8.0), 12.0, (245, 245, 245), ("satellite", "dish")),
+    _Tall("rotunda", (10.0, 10.0), 12.0, (230, 220, 200), ("rotunda",)),
+    _Tall("bathhouse", (12.0, 8.0), 7.0, (230, 215, 190), ("bathhouse",)),
+    _Tall("pyramid", (10.0, 10.0), 12.0, (220, 200, 150), ("pyramid",)),
+    _Tall("microwave relay", (3.0, 3.0), 28.0, (200, 200, 205), ("microwave", "relay")),
+    _Tall("courthouse", (14.0, 10.0), 12.0, (215, 215, 200), ("courthouse", "court")),
+    _Tall("youth hostel", (16.0, 10.0), 11.0, (120, 160, 190), ("youth", "hostel")),
+    _Tall("carousel", (10.0, 10.0), 8.0, (240, 190, 200), ("carousel",)),
+    _Tall("sundial column", (3.0, 3.0), 11.0, (235, 230, 210), ("sundial", "column")),
+    _Tall("maypole", (2.0, 2.0), 12.0, (240, 210, 30), ("maypole",)),
+    _Tall("teahouse", (9.0, 9.0), 8.0, (110, 150, 100), ("teahouse",)),
+    _Tall("standpipe", (5.0, 5.0), 24.0, (70, 120, 190), ("standpipe",)),
+    _Tall("gas holder", (14.0, 14.0), 16.0, (140, 150, 140), ("gas", "holder")),
+    _Tall("brickworks", (16.0, 10.0), 9.0, (190, 120, 80), ("brickworks",), ((5.0, 2.0), (2.5, 2.5), 20.0)),
 )
 
 
 def _wild_sites(nodes: dict, paths: dict) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
     """Candidate landmark sites: (point, unit direction of the path there) at every junction that is
-    not a goal and at every bend of every path."""
+    not a goal, at every bend of every path, and on every path into a goal ``_GOAL_SITE_BACK_M``
+    before its end (the last stretch of a route looks towards the goal, past what stands there)."""
     sites = []
     for name, points in paths.items():
         a, b = [*name.split("-"), ""][:2]
         for i in range(len(points)):
             is_end = i in (0, len(points) - 1)
             node = (a if i == 0 else b) if is_end else ""
-            if is_end and node not in ("wn", "wm", "ws", "en", "em", "es", "trailhead"):
+            if is_end and node not in _WILD_JUNCTIONS:
                 continue
             j = min(i + 1, len(points) - 1)
             k = max(j - 1, 0)
@@ -954,7 +993,27 @@ def _wild_sites(nodes: dict, paths: dict) -> list[tuple[NDArray[np.float64], NDA
             sites.append(
                 (np.asarray(points[i], dtype=float), direction / max(float(np.hypot(*direction)), 1e-9))
             )
+        for end, line in ((a, points[::-1]), (b, points)):
+            if end in nodes and end not in _WILD_JUNCTIONS:
+                sites.append(_back_along(np.asarray(line, dtype=float), _GOAL_SITE_BACK_M))
     return sites
+
+
+_WILD_JUNCTIONS = ("wn", "wm", "ws", "en", "em", "es", "trailhead")
+_GOAL_SITE_BACK_M = 40.0
+
+
+def _back_along(line: NDArray[np.float64], back_m: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(point, unit direction of travel) ``back_m`` before the end of the polyline ``line`` (N, 2)."""
+    remaining = back_m
+    for k in range(len(line) - 1, 0, -1):
+        segment = line[k] - line[k - 1]
+        length = float(np.hypot(*segment))
+        if length >= remaining and length > 0.0:
+            return line[k] - segment * (remaining / length), segment / length
+        remaining -= length
+    segment = line[1] - line[0]
+    return line[0].copy(), segment / max(float(np.hypot(*segment)), 1e-9)
 
 
 def _tall_landmarks(

@@ -1,7 +1,8 @@
 """The README's reduced-protocol table is what the archived runs hold.
 
-The archive, docs/results/taric-reduced-2026-12-19.tar.gz, keeps the three run folders of
-2026-12-19 (run.json, the episode sets, episodes.jsonl, timings.jsonl and the report's tables);
+The archive, docs/results/taric-reduced-v7-2026-12-19.tar.gz, keeps the three run folders of
+2026-12-19 on the v7 scenes (run.json, the episode sets, episodes.jsonl, timings.jsonl and the
+report's tables);
 every success rate of the README's table "Reduced protocol on the new task" is recomputed from the
 records here.
 """
@@ -17,7 +18,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-ARCHIVE = ROOT / "docs" / "results" / "taric-reduced-2026-12-19.tar.gz"
+ARCHIVE = ROOT / "docs" / "results" / "taric-reduced-v7-2026-12-19.tar.gz"
 PROFILES = ("qwen3-vl-4b", "gpt-4o", "harsh")
 
 
@@ -27,6 +28,9 @@ def success_rates() -> dict[tuple[str, str, str], float]:
     rates = {}
     with tarfile.open(ARCHIVE) as archive:
         for profile in PROFILES:
+            run = archive.extractfile(f"reduced-{profile}/run.json")
+            assert run is not None
+            assert json.load(run)["identity"]["scene"]["generator_version"] == 7, profile
             member = archive.extractfile(f"reduced-{profile}/episodes.jsonl")
             assert member is not None
             wins: dict[tuple[str, str], list[bool]] = defaultdict(list)

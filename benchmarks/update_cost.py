@@ -23,7 +23,8 @@ compare with issue targets is the total, one process, on a quiet machine.
 
 ``--run DIR`` (a ``taric benchmark`` folder) projects that run's CPU time from its records'
 perception updates at the measured cost per update of each scene, and prints it beside the run's
-own measured time (the sum of its units' wall times in ``timings.jsonl``), and then the full
+own measured time (the sum of its units' wall times in ``timings.jsonl``, which with two workers
+on two cores include what the other worker took of the machine), and then the full
 protocol (2 scenes x 100 episodes x 3 seeds x every method, at that run's mean updates per unit
 and scene) in one process and with two workers at ``--worker-speedup`` times one (two workers
 share two cores; the issue's figure is 1.7).
@@ -132,7 +133,8 @@ def project(costs: dict, run_dir: Path, speedup: float) -> None:
     print(
         f"\n{run_dir}: {len(records)} units, {sum(map(sum, updates.values()))} perception updates; "
         f"projected at this machine's cost per update {projected:.0f} s of one process, measured "
-        f"{measured:.0f} s (the sum of its units' wall times, in {len({t['pid'] for t in timings})} process(es))"
+        f"{measured:.0f} s (the sum of its units' wall times; with two workers on two cores each unit's "
+        f"wall time includes what the other worker took of the machine)"
     )
     full = sum(
         per_update[s] * statistics.mean(u) * FULL_EPISODES * FULL_SEEDS * len(METHODS)

@@ -2,6 +2,7 @@
 
 import argparse
 import json
+import os
 import re
 import shlex
 import shutil
@@ -84,6 +85,11 @@ def test_two_workers_give_the_same_lines(config, reference, tmp_path):
     summary = run_benchmark(config, tmp_path, workers=2, progress=False)
     assert summary.ran == 8
     assert lines(tmp_path) == lines(reference)
+    # each unit's timing names the worker process that ran it, not the process that wrote it
+    timings = [json.loads(t) for t in (tmp_path / "timings.jsonl").read_text().splitlines()]
+    assert len(timings) == 8 and all(t["wall_s"] > 0.0 for t in timings)
+    pids = {t["pid"] for t in timings}
+    assert os.getpid() not in pids and 1 <= len(pids) <= 2
 
 
 def test_every_method_is_deterministic_over_workers(config, tmp_path):

@@ -11,7 +11,7 @@ import json
 import math
 import os
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -75,11 +75,13 @@ KEY_FIELDS = ("method", "scene", "episode", "seed", "platform")
 
 @dataclass(frozen=True)
 class UnitOutput:
-    """What a worker sends back: the record, its wall time, and the trajectory when asked for."""
+    """What a worker sends back: the record, its wall time, the trajectory when asked for, and the
+    worker's process id (``timings.jsonl``: which units shared a process)."""
 
     record: dict
     wall_s: float
     trajectory: dict | None = None
+    pid: int = field(default_factory=os.getpid)
 
 
 def episode_record(result: EpisodeResult, world: World, *, method: str, seed: int, policy=None) -> dict:
@@ -196,7 +198,7 @@ class ResultStore:
             np.savez_compressed(temporary, **output.trajectory)
             os.replace(temporary, path)
         _append_line(self.path, _dumps(record))
-        timing = {k: record[k] for k in KEY_FIELDS} | {"wall_s": output.wall_s, "pid": os.getpid()}
+        timing = {k: record[k] for k in KEY_FIELDS} | {"wall_s": output.wall_s, "pid": output.pid}
         _append_line(self.timings_path, _dumps(timing), sync=False)
         self.records[record_key(record)] = record
 

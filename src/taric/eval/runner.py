@@ -28,7 +28,8 @@ route and TARIC with oracle exploration, which bound the task) and to no other m
   flush + ``os.fsync`` per line. Only deterministic values go here, so two runs of the same
   identity give the same *set* of lines whatever the number of workers or interruptions (the order
   is the completion order). Fields: ``RECORD_FIELDS``.
-* ``timings.jsonl``: the wall time of each unit (not deterministic, so kept apart).
+* ``timings.jsonl``: the wall time of each unit and the process id of the worker that ran it (not
+  deterministic, so kept apart).
 * ``trajectories/<scene>/<method>/s<seed>-e<episode>.npz`` when ``save_trajectories``: the
   ground-truth positions, visibility and mode of every guidance step. Off by default with
   ``SimPerception``: a trajectory is re-simulated at report time from (method, episode, seed),

@@ -54,19 +54,26 @@ FULL_EPISODES, FULL_SEEDS = 100, 3
 
 
 class Timers:
-    """Seconds spent per part (``Counter``), filled by the wrappers of ``timed``."""
+    """Seconds spent per part (``Counter``), filled by the wrappers of ``timed``. A call of a part
+    made inside a call of the same part (``TaricNavigator.update`` calls its own ``guide``) is
+    counted once, by the outer call."""
 
     def __init__(self) -> None:
         self.seconds: Counter[str] = Counter()
+        self._open: Counter[str] = Counter()
 
     def timed(self, part: str, function):
         @functools.wraps(function)
         def wrapper(*args, **kwargs):
+            if self._open[part]:
+                return function(*args, **kwargs)
+            self._open[part] += 1
             start = time.perf_counter()
             try:
                 return function(*args, **kwargs)
             finally:
                 self.seconds[part] += time.perf_counter() - start
+                self._open[part] -= 1
 
         return wrapper
 
@@ -81,17 +88,19 @@ def install(timers: Timers) -> None:
     episode_module._record = timers.timed("checks", episode_module._record)
 
 
-def measure(config: BenchmarkConfig, methods: list[str], scenes: list[str], n: int) -> dict:
-    """Per scene: {"updates", "units", "wall_s", part: seconds}."""
+def measure(config: BenchmarkConfig) -> dict:
+    """Per scene of ``config``: {"updates", "units", "wall_s", part: seconds} of its methods on the
+    first ``n_episodes`` episodes, seed 0."""
+    n = config.n_episodes
     timers = Timers()
     install(timers)
     out: dict[str, dict] = {}
-    for scene in scenes:
+    for scene in config.scenes:
         world = config.scene.load(scene)
         episodes = make_episode_set(world, config.platform, n, config.episode_set).episodes
         before = Counter(timers.seconds)
         updates, wall = 0, 0.0
-        for method in methods:
+        for method in config.methods:
             for episode in episodes:
                 unit = prepare_unit(Task(config, method, 0, episode))
                 policy = unit.policy
@@ -104,7 +113,7 @@ def measure(config: BenchmarkConfig, methods: list[str], scenes: list[str], n: i
                 updates += result.perception_updates
         spent = {part: timers.seconds[part] - before[part] for part in PARTS[:-1]}
         spent["other"] = wall - sum(spent.values())
-        out[scene] = {"updates": updates, "units": n * len(methods), "wall_s": wall, **spent}
+        out[scene] = {"updates": updates, "units": n * len(config.methods), "wall_s": wall, **spent}
     return out
 
 
@@ -168,7 +177,7 @@ def main() -> None:
         scenes=tuple(args.scenes.split(",")), methods=tuple(methods), n_episodes=args.episodes
     )
     start = time.perf_counter()
-    costs = measure(config, methods, list(config.scenes), args.episodes)
+    costs = measure(config)
     report(costs)
     if args.run is not None:
         project(costs, args.run, args.worker_speedup)

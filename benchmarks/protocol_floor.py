@@ -15,6 +15,7 @@ The script times, with ``Renderer(threads=1)`` (what each benchmark worker uses)
 run's, else the default generated one; per view the best of ``--repeats`` renders, interleaved):
 
 * the frame as the benchmark renders it (depth and labels, ``rgb=False``);
+* the frame as runs (``Renderer.render_runs``, what the benchmark renders since the speed issue);
 * **the march alone**: the same kernel with ``_fill`` a no-op, so the column DDA, the y-buffer
   tests and the sky rows run, and no pixel of a surface is written. The variant is a second copy of
   ``taric.sim.render`` executed from its source without the numba cache, whose ``_fill`` is replaced
@@ -22,7 +23,8 @@ run's, else the default generated one; per view the best of ``--repeats`` render
   calls sky is sky in the variant too (the march is the same). It is never used elsewhere.
 
 With this kernel a unit cannot cost less than its frames' march, whatever else is made faster:
-the floor is the sum over scenes of 3000 units x updates per unit x march time, over the cores.
+the floor is the sum over scenes of 3000 units x updates per unit x march time (or the run frame's,
+if that is less: a run frame is the march and its run records), over the cores.
 It is optimistic: it takes the start views only and perfect scaling over the cores (two benchmark
 workers on the 2 vCPUs here measured ~1.7x one). When it exceeds ``--minutes``, the target is out
 of reach with the paper's frame on these cores.
@@ -31,6 +33,7 @@ of reach with the paper's frame on these cores.
 from __future__ import annotations
 
 import argparse
+import functools
 import inspect
 import json
 import math
@@ -101,18 +104,18 @@ def start_views(
     return world, views
 
 
-def frame_times_ms(renderers, views: list[np.ndarray], repeats: int) -> list[float]:
-    """Mean over the views of each renderer's best frame time of ``repeats``, interleaved per view
-    (so that a change in the machine's load hits all renderers alike), in ms."""
-    for renderer in renderers:
+def frame_times_ms(renders, views: list[np.ndarray], repeats: int) -> list[float]:
+    """Mean over the views of each render call's best frame time of ``repeats``, interleaved per
+    view (so that a change in the machine's load hits all of them alike), in ms."""
+    for render in renders:
         for view in views:
-            renderer.render(view, rgb=False)  # compilation and caches
-    best = np.full((len(renderers), len(views)), np.inf)
+            render(view)  # compilation and caches
+    best = np.full((len(renders), len(views)), np.inf)
     for _ in range(repeats):
         for j, view in enumerate(views):
-            for i, renderer in enumerate(renderers):
+            for i, render in enumerate(renders):
                 start = time.perf_counter()
-                renderer.render(view, rgb=False)
+                render(view)
                 best[i, j] = min(best[i, j], time.perf_counter() - start)
     return [1e3 * float(row.mean()) for row in best]
 
@@ -166,11 +169,21 @@ def main() -> None:
             sky = renderers[0].render(view, rgb=False).terrain == render_module.SKY
             if not np.all(renderers[1].render(view, rgb=False).terrain[sky] == render_module.SKY):
                 raise RuntimeError("the march-only kernel marches differently: update this script")
-        frame_ms, march_ms = frame_times_ms(renderers, views, args.repeats)
-        floor_s += 1e-3 * march_ms * UNITS_PER_SCENE * updates[scene] / args.cores
+        fast, march_only = renderers
+        frame_ms, march_ms, runs_ms = frame_times_ms(
+            (
+                functools.partial(fast.render, rgb=False),
+                functools.partial(march_only.render, rgb=False),
+                fast.render_runs,
+            ),
+            views,
+            args.repeats,
+        )
+        floor_s += 1e-3 * min(march_ms, runs_ms) * UNITS_PER_SCENE * updates[scene] / args.cores
         print(
             f"{scene} {camera.width}x{camera.height}, {len(views)} start views: labels-only frame "
-            f"{frame_ms:.2f} ms, march alone {march_ms:.2f} ms"
+            f"{frame_ms:.2f} ms, march alone {march_ms:.2f} ms, run frame (the benchmark's) "
+            f"{runs_ms:.2f} ms"
         )
     verdict = "over" if floor_s > 60.0 * args.minutes else "within"
     print(

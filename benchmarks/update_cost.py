@@ -9,7 +9,8 @@ profile) for each of ``--methods``, in this process, one unit at a time, exactly
 worker runs them (``taric.eval.pool.prepare_unit``). Each part of the step loop is timed where it
 is called:
 
-* **render**: ``Renderer.render`` (the labels-only frame of every capture);
+* **render**: ``Renderer.render_runs`` (the labels-only frame of every capture, as runs) and
+  ``Renderer.render``;
 * **perception**: the policy's ``perceive`` (``SimPerception``'s three answers and the reading of
   them);
 * **policy**: the policy's ``update`` and ``guide`` (cues, memory, grounding);
@@ -81,6 +82,7 @@ class Timers:
 def install(timers: Timers) -> None:
     """Wrap the shared parts (classes and module functions) of this process once."""
     Renderer.render = timers.timed("render", Renderer.render)
+    Renderer.render_runs = timers.timed("render", Renderer.render_runs)
     Robot.step = timers.timed("robot", Robot.step)
     rule = episode_module.StopRule
     for name in ("reached", "reached_by", "note", "stuck"):

@@ -22,6 +22,7 @@ from taric.sim.render import (
     SKY,
     Frame,
     Renderer,
+    RunFrame,
     level_camera_pose,
 )
 from taric.sim.scenes import load_scene
@@ -520,3 +521,67 @@ def test_a_render_without_colour_has_the_same_depth_and_labels(scene: World) -> 
             assert np.array_equal(getattr(colour, name), getattr(plain, name))
     with pytest.raises(TypeError, match="rgb must be a bool"):
         renderer.render(level_camera_pose(10.0, 10.0, 0.0, 1.0), rgb=1)
+
+
+# -- run frames ----------------------------------------------------------------------------------
+
+
+def test_a_run_frame_has_the_pixels_of_a_label_render(scene: World) -> None:
+    """``render_runs`` is the same march: its pixel arrays are ``render(rgb=False)``'s, bit for bit,
+    and its runs tile every column below the sky exactly once, front (bottom) to back (top)."""
+    renderer = Renderer(scene, CAMERA, max_range_m=1200.0, threads=1)
+    merged = 0
+    for pose in scene_poses(scene).values():
+        pixels, runs = renderer.render(pose, rgb=False), renderer.render_runs(pose)
+        assert isinstance(runs, RunFrame) and runs.rgb is None
+        for name in ("depth_m", "terrain", "object_id"):
+            assert np.array_equal(getattr(pixels, name), getattr(runs, name)), name
+        for u in range(CAMERA.width):
+            v0 = runs.v0[runs.first[u] : runs.end[u]]
+            v1 = runs.v1[runs.first[u] : runs.end[u]]
+            assert np.all(v1 > v0)
+            if v0.size:
+                assert v1[0] == CAMERA.height and v0[-1] == runs.sky_rows[u]
+                assert np.array_equal(v1[1:], v0[:-1])  # contiguous, front to back
+            else:
+                assert runs.sky_rows[u] == CAMERA.height
+        merged += int(np.sum(runs.v1 - runs.v0 > 1))
+        assert runs.n_runs < np.count_nonzero(pixels.terrain != SKY) or runs.n_runs == 0
+    assert merged > 0
+
+
+def test_a_run_frame_keeps_its_data_while_it_or_any_of_its_arrays_lives() -> None:
+    """Run buffers are reused only when no frame and no array of one refers to them any more."""
+    scene = load_scene("suburban", 0)
+    renderer = Renderer(scene, CAMERA, max_range_m=300.0, threads=1)
+    poses = list(scene_poses(scene).values())
+    first = renderer.render_runs(poses[0])
+    kept_depth, kept_drop = first.depth_m.copy(), first.drop[first.first[0] : first.end[0]].copy()
+    drop_view = first.drop
+    del first
+    others = [renderer.render_runs(pose) for pose in poses[1:4]]  # more frames, one kept alive
+    assert not any(np.shares_memory(frame.drop, drop_view) for frame in others)
+    assert np.array_equal(drop_view[: kept_drop.size], kept_drop)
+    del drop_view, others
+    again = renderer.render_runs(poses[0])  # every buffer free: reused, and rendered afresh
+    assert np.array_equal(again.depth_m, kept_depth)
+    assert len(renderer._pool) <= 4
+
+
+def test_skipping_blocks_that_cannot_fill_a_row_changes_no_pixel(scene: World) -> None:
+    """The block bound is exact: a renderer that tests every cell (no block ever skipped) renders
+    the same frames, pixels and runs, bit for bit."""
+    fast = Renderer(scene, CAMERA, max_range_m=1200.0, threads=1)
+    every_cell = Renderer(scene, CAMERA, max_range_m=1200.0, threads=1)
+    grid = every_cell._grid
+    every_cell._grid = grid._replace(block_top_m=np.full_like(grid.block_top_m, np.inf))
+    for pose in scene_poses(scene).values():
+        a, b = fast.render(pose), every_cell.render(pose)
+        for name in ("rgb", "depth_m", "terrain", "object_id"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+        ra, rb = fast.render_runs(pose), every_cell.render_runs(pose)
+        assert np.array_equal(ra.end - ra.first, rb.end - rb.first)
+        for name in ("v0", "v1", "run_terrain", "run_object", "depth_face", "drop"):
+            x, y = getattr(ra, name), getattr(rb, name)
+            for u in range(0, CAMERA.width, 7):
+                assert np.array_equal(x[ra.first[u] : ra.end[u]], y[rb.first[u] : rb.end[u]]), name

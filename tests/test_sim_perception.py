@@ -30,7 +30,7 @@ from taric.sim.perception import (
     recognition_probability,
     split_goal_route,
 )
-from taric.sim.world import TERRAIN, Terrain, World, WorldObject
+from taric.sim.world import PLATFORMS, TERRAIN, Terrain, World, WorldObject
 from taric.traversability import sector_columns_px
 from taric.types import Observation
 
@@ -953,3 +953,92 @@ def test_quantile_from_class_counts_is_numpys_exactly(classes: np.ndarray, q: fl
     counts = np.bincount(classes, minlength=256)[None]
     fast = _class_quantile(counts, counts.sum(axis=1), q)
     assert fast[0] == np.quantile(TRAVERSABILITY[classes], q)
+
+
+# -- run frames against pixel frames, on the real scenes -----------------------------------------
+
+
+def real_views(world: World, n_episodes: int = 4) -> list[tuple[np.ndarray, str]]:
+    """(world_from_cam, instruction) of views the benchmark makes: each episode's start facing
+    along its start yaw and the goal seen from open ground 100, 250 and 500 m away, facing it."""
+    from taric.eval.episode_sets import make_episode_set
+    from taric.eval.runner import BenchmarkConfig
+    from taric.sim.render import level_camera_pose
+
+    config = BenchmarkConfig()
+    episodes = make_episode_set(world, config.platform, n_episodes, config.episode_set).episodes
+    enterable = PLATFORMS["scout_mini"].can_enter()
+    views = []
+    for episode in episodes:
+        x, y, yaw = episode.start_xy_yaw
+        ground = float(world.ground_at(np.array([[x, y]]))[0])
+        views.append((level_camera_pose(x, y, yaw, ground + HEIGHT_M), episode.instruction))
+        goal = np.asarray(world.objects[episode.goal_index].position_m[:2])
+        for distance_m in (100.0, 250.0, 500.0):
+            for angle in np.linspace(0.0, 2.0 * math.pi, 48, endpoint=False):
+                xy = goal + distance_m * np.array([math.cos(angle), math.sin(angle)])
+                if not (0.0 < xy[0] < world.size_m[0] and 0.0 < xy[1] < world.size_m[1]):
+                    continue
+                if enterable[world.terrain_at(xy[None])[0]]:
+                    ground = float(world.ground_at(xy[None])[0])
+                    facing = math.atan2(*(goal - xy)[::-1])
+                    pose = level_camera_pose(
+                        float(xy[0]) + 0.137, float(xy[1]) + 0.291, facing, ground + HEIGHT_M
+                    )
+                    views.append((pose, episode.instruction))
+                    break
+    return views
+
+
+@pytest.mark.parametrize("scene", ["wild", "suburban"])
+def test_run_frames_give_the_statistics_and_scores_of_pixel_frames(scene: str) -> None:
+    """What the benchmark feeds SimPerception (``RunFrame``) gives what the pixel frame gives: the
+    same object pixel counts per tile (exact), the same sector class counts (so the same sector
+    scores, bit for bit), and the depth-weighted tile shares up to float rounding; with the same
+    seed, the same random draws, so scores agree to 1e-6 and sector scores exactly."""
+    from taric.sim.perception import _Cells, _pixel_bounds
+    from taric.sim.render import Renderer, RunFrame
+    from taric.sim.scenes import load_scene
+
+    world = load_scene(scene, 0)
+    camera = PinholeCamera.from_hfov(640, 480, math.radians(90.0))
+    renderer = Renderer(world, camera, max_range_m=1200.0, threads=1)
+    boxes = np.concatenate([tile_boxes(image_box(camera), 1, 4), *pyramid_boxes(image_box(camera))])
+    goal_px = 0
+    for k, (pose, instruction) in enumerate(real_views(world)):
+        pixels, runs = renderer.render(pose, rgb=False), renderer.render_runs(pose)
+        assert isinstance(runs, RunFrame)
+        scores = []
+        for frame in (pixels, runs):
+            sim = SimPerception(world, np.random.default_rng(k))
+            phrases = sim.parse_instruction(instruction)
+            obs = Observation(
+                rgb=np.zeros((480, 640, 3), np.uint8),
+                stamp_s=0.0,
+                camera=camera,
+                world_from_cam=pose,
+                world_from_base=np.eye(4),
+                extras={"frame": frame},
+            )
+            scores.append(
+                (
+                    sim.score_tiles(obs, boxes, phrases.exploration),
+                    sim.score_tiles(obs, boxes, phrases.goal),
+                    sim.score_sectors(obs, 10),
+                    sim.score_sectors(obs, 5),
+                )
+            )
+            data = sim._frame(obs)
+            cells = _Cells.of(_pixel_bounds(boxes, 640, 480), 640, 480)
+            present = np.flatnonzero(data.present)
+            counts = sim._object_box_counts(data, cells, present) if present.size else np.zeros((0,))
+            if frame is pixels:
+                reference_counts, reference_present = counts, present
+                goal_px += int(data.in_frame[sim.goal_object()]) if sim.goal_object() is not None else 0
+        assert np.array_equal(present, reference_present)
+        assert np.array_equal(counts, reference_counts)
+        (explore_p, goal_p, ten_p, five_p), (explore_r, goal_r, ten_r, five_r) = scores
+        np.testing.assert_allclose(explore_r, explore_p, atol=1e-6, rtol=0)
+        np.testing.assert_allclose(goal_r, goal_p, atol=1e-6, rtol=0)
+        assert np.array_equal(ten_r, ten_p) and np.array_equal(five_r, five_p)
+    assert goal_px > 0  # some views see their goal

@@ -291,8 +291,9 @@ def run_episode(
 
     ``render_rgb=False`` skips the colour image, for a perception that reads only the frame's depth
     and labels (``SimPerception``; ``taric.eval`` asks its ``reads_rgb``): each observation's ``rgb``
-    is then a read-only black image, ``extras["frame"].rgb`` is None, and the episode is otherwise
-    identical (a label render is 1.2-1.5x faster at 640 x 480, see ``Renderer.render``).
+    is then a read-only black image and ``extras["frame"]`` a ``RunFrame`` (``Renderer.render_runs``:
+    the same depth and labels as runs, its pixel arrays built only if read), and the episode is
+    otherwise identical up to float rounding (``SimPerception`` sums its statistics over the runs).
     """
     if not isinstance(render_rgb, bool):
         raise TypeError(f"render_rgb must be a bool, actual type: {type(render_rgb).__name__}")
@@ -449,7 +450,7 @@ def _observe(
 ) -> Observation:
     """The frame at the true camera pose, with the odometry poses the robot's software knows."""
     true_cam = camera_from_base_pose(robot.world_from_base, config.camera_height_m)
-    frame = renderer.render(true_cam) if render_rgb else renderer.render(true_cam, rgb=False)
+    frame = renderer.render(true_cam) if render_rgb else renderer.render_runs(true_cam)
     odom_base = robot.odom_from_base
     return Observation(
         rgb=frame.rgb if frame.rgb is not None else _black(camera.height, camera.width),

@@ -152,6 +152,19 @@ and each named landmark's apart), and a summed-area table of the cells gives eve
 each class per sector: the mean, H_i and quantile_q(t) follow from these class counts, the quantile
 as ``np.quantile``'s linear interpolation between the same two order statistics, read off the
 cumulative counts in order of traversability.
+
+**Run frames.** A ``taric.sim.render.RunFrame`` (what the benchmark renders: one record per cell a
+column's march fills, ~2,000-25,000 of them instead of 307,200 pixels) is read without building its
+pixels: the same three statistics are summed over the runs by kernels of their own. A run's labels
+are constant and its depth per row follows from its two numbers with the renderer's arithmetic,
+rounded to float32 as a pixel frame stores it, and it falls with the row over the rows that see a
+cell's top (constant over its front face), so the rows of a run inside a depth band are an interval
+found by bisection: the object pixel counts per cell and the sectors' class counts, reach counts and
+curb depths are those of the pixel frame exactly, and so are the sector scores. The depth weights of
+a top plane are summed in closed form (suffix sums of 1 / yn ** power over the rows), equal to the
+pixel sums up to float rounding (~1e-7 relative: the pixel path rounds each depth to float32 first).
+The draws are the same, in the same order. ``tests/test_sim_perception.py`` checks both on views of
+both scenes, the goal 100-500 m away among them.
 """
 
 from __future__ import annotations
@@ -170,6 +183,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from taric.perception.base import Perception
 from taric.perception.vlm import split_instruction
+from taric.sim.render import RunFrame
 from taric.sim.world import TERRAIN, Terrain, World
 from taric.traversability import sector_columns_px
 from taric.types import Observation, Phrases
@@ -601,6 +615,8 @@ class SimPerception(Perception):
         self._models: dict[str, _PhraseModel] = {}
         self._frame_cache: _FrameData | None = None
         self._cells_cache: dict[tuple[int, int, bytes], _Cells] = {}
+        self._suffix_cache: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+        self._bounds_cache: dict[tuple, NDArray[np.int64]] = {}
 
     # -- instruction -----------------------------------------------------------------------------
 
@@ -709,7 +725,7 @@ class SimPerception(Perception):
         if not isinstance(phrase, str) or not phrase.strip():
             raise ValueError(f"phrase must be a non-empty str, actual value: {phrase!r}")
         frame = self._frame(obs)
-        bounds = _pixel_bounds(boxes_px, obs.camera.width, obs.camera.height)
+        bounds = self._bounds(boxes_px, obs.camera.width, obs.camera.height)
         cells = self._cells(bounds, obs.camera.width, obs.camera.height)
         model = self._model(phrase)
         evidence = np.zeros(len(bounds))
@@ -731,7 +747,7 @@ class SimPerception(Perception):
         if relevant.size == 0 or n_boxes == 0:
             return np.zeros(n_boxes)
         counts = self._object_box_counts(frame, cells, relevant)  # (k, N): n_ij, host pixels added
-        in_frame = np.diff(frame.pixel_start)  # each object's pixels in the whole frame
+        in_frame = frame.in_frame  # each object's pixels in the whole frame
         own = in_frame[relevant]  # N_j
         hosts, with_host = self._hosts_in(frame, relevant)
         whole = own + np.where(with_host, in_frame[np.maximum(hosts, 0)], 0)
@@ -770,15 +786,33 @@ class SimPerception(Perception):
         boxes where the part has pixels (module docstring); exact integers, as floats."""
         hosts, with_host = self._hosts_in(frame, objects)
         wanted = np.unique(np.concatenate([objects, hosts[with_host]]))
-        cell_counts = _object_cell_counts(
-            frame.pixel_order,
-            frame.pixel_start,
-            wanted,
-            frame.width,
-            cells.row_cell,
-            cells.col_cell,
-            cells.shape,
-        )
+        if frame.runs is not None:
+            runs = frame.runs
+            slot = np.full(len(frame.present) + 1, -1, dtype=np.int64)  # indexed by object id + 1
+            slot[wanted + 1] = np.arange(wanted.size)
+            cell_counts = _run_object_cell_counts(
+                runs.first,
+                runs.end,
+                runs.v0,
+                runs.v1,
+                runs.run_object,
+                slot,
+                wanted.size,
+                cells.row_cell,
+                cells.col_cell,
+                cells.next_row,
+                cells.shape,
+            )
+        else:
+            cell_counts = _object_cell_counts(
+                frame.pixel_order,
+                frame.pixel_start,
+                wanted,
+                frame.width,
+                cells.row_cell,
+                cells.col_cell,
+                cells.shape,
+            )
         counts = cells.box_sums(cell_counts)  # exact integer sums
         own = counts[np.searchsorted(wanted, objects)]
         if with_host.any():
@@ -795,19 +829,44 @@ class SimPerception(Perception):
         landmarks = np.flatnonzero(frame.present & model.landmark[1:])
         slot = np.full(len(model.landmark), -1, dtype=np.int64)  # indexed by object id + 1
         slot[landmarks + 1] = np.arange(landmarks.size)
-        cell_sums = _named_weight_cells(
-            frame.depth_m,
-            frame.terrain,
-            frame.object_id,
-            model.terrain,
-            slot,
-            landmarks.size,
-            cfg.far_depth_m,
-            cfg.far_weight_power,
-            cells.row_cell,
-            cells.col_cell,
-            cells.shape,
-        )
+        if frame.runs is not None:
+            runs = frame.runs
+            cell_sums = _run_named_weight_cells(
+                runs.first,
+                runs.end,
+                runs.v0,
+                runs.v1,
+                runs.run_terrain,
+                runs.run_object,
+                runs.depth_face,
+                runs.drop,
+                runs.yn,
+                runs.inv_yn,
+                self._power_suffix(runs.inv_yn),
+                model.terrain,
+                slot,
+                landmarks.size,
+                cfg.far_depth_m,
+                cfg.far_weight_power,
+                cells.row_cell,
+                cells.col_cell,
+                cells.next_row,
+                cells.shape,
+            )
+        else:
+            cell_sums = _named_weight_cells(
+                frame.depth_m,
+                frame.terrain,
+                frame.object_id,
+                model.terrain,
+                slot,
+                landmarks.size,
+                cfg.far_depth_m,
+                cfg.far_weight_power,
+                cells.row_cell,
+                cells.col_cell,
+                cells.shape,
+            )
         sums = np.maximum(cells.box_sums(cell_sums), 0.0)  # table differences may round below 0
         named = sums[0]
         if landmarks.size:
@@ -829,9 +888,34 @@ class SimPerception(Perception):
         top = max(0, math.ceil(obs.camera.height * (1.0 - cfg.near_field_fraction) - 0.5))
         columns = np.clip(np.ceil(sector_columns_px(obs.camera, n_sectors) - 0.5), 0, obs.camera.width)
         columns = columns.astype(np.int64).reshape(n_sectors, 2)
-        counts, reach, curb_min_m, curb_max_m = _sector_counts(
-            frame.depth_m, frame.terrain, top, columns, cfg.near_min_m, cfg.near_max_m, cfg.barrier_range_m
-        )
+        if frame.runs is not None:
+            runs = frame.runs
+            counts, reach, curb_min_m, curb_max_m = _run_sector_counts(
+                runs.first,
+                runs.end,
+                runs.v0,
+                runs.v1,
+                runs.run_terrain,
+                runs.depth_face,
+                runs.drop,
+                runs.yn,
+                runs.inv_yn,
+                top,
+                columns,
+                cfg.near_min_m,
+                cfg.near_max_m,
+                cfg.barrier_range_m,
+            )
+        else:
+            counts, reach, curb_min_m, curb_max_m = _sector_counts(
+                frame.depth_m,
+                frame.terrain,
+                top,
+                columns,
+                cfg.near_min_m,
+                cfg.near_max_m,
+                cfg.barrier_range_m,
+            )
         region = (obs.camera.height - top) * np.maximum(0, columns[:, 1] - columns[:, 0])
         known = counts.sum(axis=1) >= np.maximum(1.0, cfg.min_near_share * region)
         curb_span_m = np.where(counts[:, _CURB] > 0, curb_max_m - curb_min_m, 0.0)
@@ -870,6 +954,20 @@ class SimPerception(Perception):
 
     # -- frame plumbing --------------------------------------------------------------------------
 
+    def _bounds(self, boxes_px: NDArray[np.float64], width: int, height: int) -> NDArray[np.int64]:
+        """``_pixel_bounds`` memoised by the boxes' bytes (the same boxes recur every step; a new
+        layout is validated when first seen). Read-only, so shared."""
+        if not (isinstance(boxes_px, np.ndarray) and boxes_px.dtype == np.float64):
+            return _pixel_bounds(boxes_px, width, height)
+        key = (width, height, boxes_px.shape, boxes_px.tobytes())
+        bounds = self._bounds_cache.get(key)
+        if bounds is None:
+            if len(self._bounds_cache) >= _CELLS_CACHE_SIZE:
+                self._bounds_cache.pop(next(iter(self._bounds_cache)))  # the oldest entry
+            bounds = self._bounds_cache[key] = _pixel_bounds(boxes_px, width, height)
+            bounds.flags.writeable = False
+        return bounds
+
     def _cells(self, bounds: NDArray[np.int64], width: int, height: int) -> _Cells:
         """``_Cells.of`` memoised by the boxes' pixel bounds: the exploration grid is the same every
         step and the goal pyramid is laid over a few recurring regions (read-only, so shared)."""
@@ -881,8 +979,32 @@ class SimPerception(Perception):
             cells = self._cells_cache[key] = _Cells.of(bounds, width, height)
         return cells
 
+    def _power_suffix(self, inv_yn: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(H + 1,) sums of inv_yn[v] ** far_weight_power over the rows v' >= v (0 past the last
+        row), for the depth weights of the top planes of runs; cached per table."""
+        cached = self._suffix_cache
+        if cached is not None and cached[0] is inv_yn:
+            return cached[1]
+        suffix = np.zeros(inv_yn.size + 1)
+        suffix[:-1] = np.cumsum((inv_yn**self.config.far_weight_power)[::-1])[::-1]
+        self._suffix_cache = (inv_yn, suffix)
+        return suffix
+
     def _frame(self, obs: Observation) -> _FrameData:
         """The per-frame data of ``obs.extras["frame"]``, built once per frame and cached."""
+        extras = obs.extras if isinstance(obs.extras, Mapping) else {}
+        source = extras.get("frame")
+        if isinstance(source, RunFrame):
+            cached = self._frame_cache
+            if cached is not None and cached.source is source:
+                return cached
+            if (source.height, source.width) != (obs.camera.height, obs.camera.width):
+                raise ValueError(
+                    f"the run frame is {source.width} x {source.height} pixels, the camera "
+                    f"{obs.camera.width} x {obs.camera.height}"
+                )
+            self._frame_cache = _FrameData.of_runs(source, len(self.world.objects))
+            return self._frame_cache
         frame, arrays = _frame_arrays(obs)
         cached = self._frame_cache
         if cached is not None and cached.source is frame and all(map(operator.is_, cached.arrays, arrays)):
@@ -926,7 +1048,33 @@ class _FrameData:
     pixel_start: NDArray[np.int64]
     """(n_objects + 1,) object j's pixels are ``pixel_order[pixel_start[j]:pixel_start[j + 1]]``."""
     pixel_order: NDArray[np.int64]
-    """Flat indices of the pixels of the objects, grouped by object."""
+    """Flat indices of the pixels of the objects, grouped by object (empty for a run frame)."""
+    runs: RunFrame | None = None
+    """The run frame the statistics are summed over (then the pixel arrays above are empty)."""
+
+    @property
+    def in_frame(self) -> NDArray[np.int64]:
+        """(n_objects,) pixels of each object in the frame."""
+        return np.diff(self.pixel_start)
+
+    @classmethod
+    def of_runs(cls, runs: RunFrame, n_objects: int) -> _FrameData:
+        in_frame = _run_object_pixels(runs.first, runs.end, runs.v0, runs.v1, runs.run_object, n_objects)
+        start = np.zeros(n_objects + 1, dtype=np.int64)
+        np.cumsum(in_frame, out=start[1:])
+        none = np.zeros((0, 0))
+        return cls(
+            source=runs,
+            arrays=(),
+            depth_m=none,
+            terrain=np.zeros((0, 0), dtype=np.uint8),
+            object_id=np.zeros((0, 0), dtype=np.int64),
+            width=runs.width,
+            present=in_frame > 0,
+            pixel_start=start,
+            pixel_order=np.zeros(0, dtype=np.int64),
+            runs=runs,
+        )
 
     @classmethod
     def build(cls, source: object, arrays: tuple[np.ndarray, ...], n_objects: int) -> _FrameData:
@@ -1006,6 +1154,9 @@ class _Cells:
     """(N, 4) edge indices (column u0, row v0, column u1, row v1) of each box."""
     shape: tuple[int, int]
     """(rows, columns) of cells."""
+    next_row: NDArray[np.int64]
+    """(H,) the first pixel row after v in another cell row (or H): a run's rows are summed per cell
+    row from v to next_row[v]."""
 
     @classmethod
     def of(cls, bounds: NDArray[np.int64], width: int, height: int) -> _Cells:
@@ -1013,8 +1164,12 @@ class _Cells:
         corners = np.stack(
             [np.searchsorted(u_edges if i % 2 == 0 else v_edges, bounds[:, i]) for i in range(4)], axis=1
         ).reshape(-1, 4)
+        row_cell = _cell_index(v_edges, height)
+        change = np.flatnonzero(np.diff(row_cell)) + 1  # rows where the cell row changes
+        next_row = np.append(change, height)[np.searchsorted(change, np.arange(height), side="right")]
         return cls(
-            row_cell=_cell_index(v_edges, height),
+            next_row=next_row.astype(np.int64),
+            row_cell=row_cell,
             col_cell=_cell_index(u_edges, width),
             corners=corners,
             shape=(max(0, len(v_edges) - 1), max(0, len(u_edges) - 1)),
@@ -1146,4 +1301,287 @@ def _sector_counts(depth, terrain, top, columns, near_min_m, near_max_m, reach_m
                 if t == _CURB:
                     curb_min_m[i] = min(curb_min_m[i], d)
                     curb_max_m[i] = max(curb_max_m[i], d)
+    return counts, reach, curb_min_m, curb_max_m
+
+
+# -- kernels over runs ------------------------------------------------------------------------------
+# The same statistics from a ``RunFrame``: a run's labels are constant and its depth per row follows
+# from (drop, depth_face) with the renderer's arithmetic, rounded to float32 as a pixel frame stores
+# it, so the counts are those of the pixel kernels exactly; the depth weights of a top plane are
+# summed in closed form (equal up to float rounding).
+
+
+@numba.njit(cache=True, inline="always")
+def _run_depth(v, drop, face, yn, inv_yn):
+    """Row v's depth in a run, as the pixel frame holds it (float32), in float64."""
+    slope = yn[v]
+    if slope > 0.0 and drop > slope * face:
+        return np.float64(np.float32(max(drop * inv_yn[v], face)))
+    return np.float64(np.float32(face))
+
+
+@numba.njit(cache=True, inline="always")
+def _top_rows(v0, v1, drop, face, yn):
+    """(a, b): the rows of [v0, v1) that see the top plane are [a, b) (yn rises with v: those with
+    yn > 0 and drop > yn * face are contiguous); a = b = v1 when there are none."""
+    if not drop > 0.0:
+        return v1, v1
+    if yn[v0] > 0.0 and drop > yn[v1 - 1] * face:
+        return v0, v1  # the common case: every row sees the top
+    lo, hi = v0, v1  # first row with yn > 0
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if yn[mid] > 0.0:
+            hi = mid
+        else:
+            lo = mid + 1
+    a = lo
+    lo, hi = a, v1  # first row from a on that no longer sees the top
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if drop > yn[mid] * face:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo == a:
+        return v1, v1
+    return a, lo
+
+
+@numba.njit(cache=True, inline="always")
+def _first_row_past(lo, hi, limit, strict, drop, face, yn, inv_yn):
+    """First row in [lo, hi) of a top plane whose depth is <= limit (< limit if ``strict``), else
+    hi: depth falls with v, so a guess from drop / yn[v] = limit (yn is linear in v), moved row by
+    row until the exact depths on both sides agree with it."""
+    if limit <= 0.0 or yn.size < 2:
+        v = lo
+    else:
+        guess = (drop / limit - yn[0]) / (yn[1] - yn[0])
+        v = lo if guess <= lo else (hi if guess >= hi else math.ceil(guess))
+    while v > lo and _past(_run_depth(v - 1, drop, face, yn, inv_yn), limit, strict):
+        v -= 1
+    while v < hi and not _past(_run_depth(v, drop, face, yn, inv_yn), limit, strict):
+        v += 1
+    return v
+
+
+@numba.njit(cache=True, inline="always")
+def _past(depth, limit, strict):
+    return depth < limit if strict else depth <= limit
+
+
+@numba.njit(cache=True, inline="always")
+def _first_below(lo, hi, limit, drop, face, yn, inv_yn):
+    """First row in [lo, hi) of a top plane whose depth is <= limit (depth falls with v), else hi."""
+    return _first_row_past(lo, hi, limit, False, drop, face, yn, inv_yn)
+
+
+@numba.njit(cache=True, inline="always")
+def _first_under(lo, hi, limit, drop, face, yn, inv_yn):
+    """First row in [lo, hi) of a top plane whose depth is < limit, else hi."""
+    return _first_row_past(lo, hi, limit, True, drop, face, yn, inv_yn)
+
+
+@numba.njit(cache=True)
+def _run_object_pixels(first, end, v0, v1, run_object, n_objects):
+    """(n_objects,) pixels of each object in a run frame."""
+    counts = np.zeros(n_objects, dtype=np.int64)
+    for u in range(first.size):
+        for i in range(first[u], end[u]):
+            o = run_object[i]
+            if 0 <= o < n_objects:
+                counts[o] += v1[i] - v0[i]
+    return counts
+
+
+@numba.njit(cache=True)
+def _run_object_cell_counts(first, end, v0, v1, run_object, slot, k, row_cell, col_cell, next_row, shape):
+    """``_object_cell_counts`` from runs: (k, rows, columns) pixels of the objects with a ``slot``
+    (indexed by object id + 1) in each cell."""
+    counts = np.zeros((k, shape[0], shape[1]), dtype=np.int64)
+    n_slots = slot.size
+    for u in range(first.size):
+        c = col_cell[u]
+        if c < 0:
+            continue
+        for i in range(first[u], end[u]):
+            o = run_object[i] + 1
+            if o <= 0 or o >= n_slots or slot[o] < 0:
+                continue
+            j = slot[o]
+            v = v0[i]
+            while v < v1[i]:
+                stop = min(next_row[v], v1[i])
+                r = row_cell[v]
+                if r >= 0:
+                    counts[j, r, c] += stop - v
+                v = stop
+    return counts
+
+
+@numba.njit(cache=True, inline="always")
+def _add_constant(sums, k, c, p, q, value, row_cell, next_row):
+    """Add ``value`` per row of [p, q) to the cells of column-cell c, row cell by row cell."""
+    v = p
+    while v < q:
+        end = min(next_row[v], q)
+        r = row_cell[v]
+        if r >= 0:
+            sums[k, r, c] += (end - v) * value
+        v = end
+
+
+@numba.njit(cache=True, inline="always")
+def _add_power(sums, k, c, p, q, scale, suffix, row_cell, next_row):
+    """Add scale * inv_yn[v] ** power per row of [p, q) (from the suffix sums) to column-cell c."""
+    v = p
+    while v < q:
+        end = min(next_row[v], q)
+        r = row_cell[v]
+        if r >= 0:
+            sums[k, r, c] += scale * (suffix[v] - suffix[end])
+        v = end
+
+
+@numba.njit(cache=True, inline="always")
+def _weight(d, far_depth_m, power, whole):
+    x = min(1.0, max(d, 0.0) / far_depth_m)
+    if whole < 0:
+        return x**power
+    weight = 1.0
+    for _ in range(whole):
+        weight *= x
+    return weight
+
+
+@numba.njit(cache=True)
+def _run_named_weight_cells(
+    first,
+    end,
+    v0,
+    v1,
+    run_terrain,
+    run_object,
+    depth_face,
+    drop,
+    yn,
+    inv_yn,
+    suffix,
+    named_terrain,
+    slot,
+    n_slots,
+    far_depth_m,
+    power,
+    row_cell,
+    col_cell,
+    next_row,
+    shape,
+):
+    """``_named_weight_cells`` from runs. Face rows weigh w(depth_face) each; the top-plane rows
+    nearer than far_depth_m weigh (drop * inv_yn[v] / far_depth_m) ** power, summed from the suffix
+    sums of inv_yn ** power; those farther weigh 1."""
+    sums = np.zeros((1 + n_slots, shape[0], shape[1]))
+    whole = int(power) if power == np.floor(power) and 0.0 <= power <= 16.0 else -1
+    n_objects = slot.size - 1
+    for u in range(first.size):
+        c = col_cell[u]
+        if c < 0:
+            continue
+        for i in range(first[u], end[u]):
+            if named_terrain[run_terrain[i]]:
+                k = 0
+            else:
+                o = run_object[i]
+                if not (0 <= o < n_objects) or slot[o + 1] < 0:
+                    continue
+                k = 1 + slot[o + 1]
+            face = depth_face[i]
+            d_face = np.float64(np.float32(face))
+            if d_face >= far_depth_m:  # every row is at least as deep as the face: weight 1
+                _add_constant(sums, k, c, v0[i], v1[i], 1.0, row_cell, next_row)
+                continue
+            a, b = _top_rows(v0[i], v1[i], drop[i], face, yn)
+            face_weight = _weight(d_face, far_depth_m, power, whole)
+            _add_constant(sums, k, c, v0[i], a, face_weight, row_cell, next_row)
+            _add_constant(sums, k, c, b, v1[i], face_weight, row_cell, next_row)
+            if a < b:
+                near = _first_under(a, b, far_depth_m, drop[i], face, yn, inv_yn)
+                _add_constant(sums, k, c, a, near, 1.0, row_cell, next_row)
+                scale = (drop[i] / far_depth_m) ** power
+                _add_power(sums, k, c, near, b, scale, suffix, row_cell, next_row)
+    return sums
+
+
+@numba.njit(cache=True)
+def _run_sector_counts(
+    first,
+    end,
+    v0,
+    v1,
+    run_terrain,
+    depth_face,
+    drop,
+    yn,
+    inv_yn,
+    top,
+    columns,
+    near_min_m,
+    near_max_m,
+    reach_m,
+):
+    """``_sector_counts`` from runs, exactly: a face segment's rows share one depth, a top plane's
+    depth falls with v, so the rows in the depth band are an interval found by bisection."""
+    n_sectors = columns.shape[0]
+    counts = np.zeros((n_sectors, 256), dtype=np.int64)
+    reach = np.zeros((n_sectors, 256), dtype=np.int64)
+    curb_min_m = np.full(n_sectors, np.inf)
+    curb_max_m = np.full(n_sectors, -np.inf)
+    for s in range(n_sectors):
+        for u in range(columns[s, 0], columns[s, 1]):
+            for i in range(first[u], end[u]):
+                lo = max(v0[i], top)
+                hi = v1[i]
+                if lo >= hi:
+                    continue
+                face = depth_face[i]
+                d_face = np.float64(np.float32(face))
+                if d_face > near_max_m:
+                    continue  # every row of a run is at least as deep as its face: beyond the band
+                t = run_terrain[i]
+                a, b = _top_rows(v0[i], hi, drop[i], face, yn)
+                if near_min_m <= d_face <= near_max_m:
+                    n_face = max(0, min(a, hi) - lo) + max(0, hi - max(b, lo))
+                    if n_face > 0:
+                        counts[s, t] += n_face
+                        if d_face <= reach_m:
+                            reach[s, t] += n_face
+                        if t == _CURB:
+                            curb_min_m[s] = min(curb_min_m[s], d_face)
+                            curb_max_m[s] = max(curb_max_m[s], d_face)
+                p, q = max(a, lo), b
+                if p >= q:
+                    continue
+                deepest = _run_depth(p, drop[i], face, yn, inv_yn)  # depth falls with v
+                shallowest = _run_depth(q - 1, drop[i], face, yn, inv_yn)
+                band_lo = (
+                    p if deepest <= near_max_m else _first_below(p, q, near_max_m, drop[i], face, yn, inv_yn)
+                )
+                if shallowest >= near_min_m:
+                    band_hi = q
+                else:
+                    band_hi = _first_under(band_lo, q, near_min_m, drop[i], face, yn, inv_yn)
+                if band_lo >= band_hi:
+                    continue
+                counts[s, t] += band_hi - band_lo
+                if deepest <= reach_m:
+                    in_reach = band_lo
+                elif shallowest > reach_m:
+                    in_reach = band_hi
+                else:
+                    in_reach = _first_below(band_lo, band_hi, reach_m, drop[i], face, yn, inv_yn)
+                reach[s, t] += band_hi - in_reach
+                if t == _CURB:
+                    nearest = _run_depth(band_hi - 1, drop[i], face, yn, inv_yn)
+                    curb_min_m[s] = min(curb_min_m[s], nearest)
+                    curb_max_m[s] = max(curb_max_m[s], _run_depth(band_lo, drop[i], face, yn, inv_yn))
     return counts, reach, curb_min_m, curb_max_m

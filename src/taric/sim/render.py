@@ -40,6 +40,22 @@ Conventions:
   and layout allow (else it copies them), and takes the tallest top and the object colours once;
   build a new ``Renderer`` after editing a world.
 
+Run frames: ``render_runs(pose)`` makes the same march record one *run* per fill (column, rows
+[v0, v1), the cell's labels, its face depth and its top's drop below the camera) instead of writing
+pixels; a fill that continues the column's last run (the same labels and top, every new row on the
+top plane: flat ground over many cells) extends it, with the same depths bit for bit (``_emit``).
+``RunFrame`` builds the pixel arrays on first access, equal to ``render(pose, rgb=False)``'s; the
+run buffers are the renderer's, reused once no frame or array refers to them.
+
+Empty blocks: the world's tops are also kept per block of 16 x 16 cells (8 m at 0.5 m), as the
+block's tallest. On entering a block, the column asks whether any cell of it could pass the
+per-cell pre-test (the tallest top against the y-buffer's threshold at the farther end of the ray's
+stretch in the block, an exact superset); if not, it jumps to the first cell after the block in one
+step: the DDA's boundary times are ``t_first + k * t_delta`` (a product, not a running sum), so the
+jump lands in the cell, at the distance and on the face that stepping cell by cell would. Nothing in
+the image changes (``tests/test_render.py`` renders the scenes' views with the skipping disabled and
+compares bit for bit); down open views it skips most of the far field.
+
 Performance: ``render(pose, rgb=False)`` leaves out the colour image (depth and labels only, what
 ``SimPerception`` reads) and so takes less time; ``Renderer(threads=...)`` sets the numba threads of
 the column loop (see ``Renderer``). ``benchmarks/bench_render.py --scenes`` times the real scenes.
@@ -56,7 +72,9 @@ haze towards the horizon sky colour with factor ``1 - exp(-d / 1500 m)``, ``d`` 
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numba
@@ -78,6 +96,7 @@ __all__ = [
     "TEXTURE_AMPLITUDE",
     "Frame",
     "Renderer",
+    "RunFrame",
     "level_camera_pose",
 ]
 
@@ -102,6 +121,14 @@ TEXTURE_AMPLITUDE = 0.08
 HAZE_SAMPLES_PER_M = 4.0
 """The haze factor is tabulated every 0.25 m (colour error < 0.03 of a level: invisible)."""
 
+BLOCK_SHIFT = 4
+"""Blocks of 2**BLOCK_SHIFT cells a side carry their tallest top: a column jumps over a block none of
+whose cells can fill a row (an exact bound: the image is the same). 16 cells was the fastest of
+8, 16 and 32 on benchmark views (``docs/decisions.md``)."""
+
+_POOL_SIZE = 8
+"""Run buffers a renderer keeps for reuse (a frame in use holds one; ~10 MB each at 640 x 480)."""
+
 _SKY_GRADIENT_RAD = math.radians(60.0)
 _TOP, _FACE_X, _FACE_Y = 0, 1, 2
 _BIG = 1e30
@@ -119,6 +146,81 @@ class Frame:
     """(H, W) terrain class of the surface seen; ``SKY`` (255) for sky."""
     object_id: NDArray[np.int32]
     """(H, W) index into ``world.objects`` of the object seen, -1 for none."""
+
+
+@dataclass(frozen=True, eq=False)
+class RunFrame:
+    """A labels-only frame as *runs*: one record per cell a column's march fills, the rows
+    ``[v0, v1)`` of column ``u``, front to back within each column (``Renderer.render_runs``).
+
+    A run is one cell seen over contiguous rows, so its labels are constant and its depth follows
+    from two numbers: row v of a run shows the cell's top plane at z-depth ``max(drop / yn[v],
+    depth_face)`` where ``yn[v] > 0`` and ``drop > yn[v] * depth_face`` (its ray is above the top at
+    the cell's entry), else the vertical front face at ``depth_face``; ``drop`` is the camera's
+    height above the top, ``depth_face`` the entry distance times cos(alpha), and ``yn[v] = (v + 0.5
+    - cy) / fy``, the same arithmetic as the pixel kernel's, so the depth rounded to float32 is the
+    pixel frame's bit for bit. Rows ``[0, sky_rows[u])`` of column u are sky. About 25,000 runs stand
+    for the 307,200 pixels of a 640 x 480 frame: what ``SimPerception`` reads, summed over runs.
+
+    ``depth_m``, ``terrain`` and ``object_id`` are the pixel arrays of ``Frame``, equal to
+    ``Renderer.render(pose, rgb=False)``'s, built on first access (for any reader of pixels); ``rgb``
+    is None. The arrays are fresh per frame and must not be changed in place.
+    """
+
+    width: int
+    height: int
+    first: NDArray[np.int64]
+    """(W,) the runs of column u are at ``first[u]:end[u]`` of the run arrays (which may hold
+    unused entries between columns)."""
+    end: NDArray[np.int64]
+    """(W,) see ``first``."""
+    v0: NDArray[np.int32]
+    """(n,) first row of each run."""
+    v1: NDArray[np.int32]
+    """(n,) row after the last of each run (v1 > v0)."""
+    run_terrain: NDArray[np.uint8]
+    """(n,) terrain class of the cell of each run."""
+    run_object: NDArray[np.int32]
+    """(n,) object id of the cell of each run, -1 for none."""
+    depth_face: NDArray[np.float64]
+    """(n,) z-depth of the cell's front face."""
+    drop: NDArray[np.float64]
+    """(n,) camera height above the cell's top, metres (negative: the top is above the camera)."""
+    sky_rows: NDArray[np.int32]
+    """(W,) rows above this one, in each column, are sky."""
+    yn: NDArray[np.float64]
+    """(H,) (v + 0.5 - cy) / fy of each row (shared with the renderer: read only)."""
+    inv_yn: NDArray[np.float64]
+    """(H,) 1 / yn where yn > 0, else 0 (shared with the renderer: read only)."""
+    rgb: None = None
+    """No colour image (as a ``Frame`` rendered with ``rgb=False``)."""
+
+    @property
+    def n_runs(self) -> int:
+        return int(np.sum(self.end - self.first))
+
+    @cached_property
+    def _pixels(self) -> tuple[NDArray[np.float32], NDArray[np.uint8], NDArray[np.int32]]:
+        depth = np.empty((self.height, self.width), dtype=np.float32)
+        terrain = np.empty((self.height, self.width), dtype=np.uint8)
+        object_id = np.empty((self.height, self.width), dtype=np.int32)
+        _paint_runs(self, depth, terrain, object_id)
+        return depth, terrain, object_id
+
+    @property
+    def depth_m(self) -> NDArray[np.float32]:
+        """(H, W) z-depth, as ``Frame.depth_m`` (built once, on first access)."""
+        return self._pixels[0]
+
+    @property
+    def terrain(self) -> NDArray[np.uint8]:
+        """(H, W) terrain class, as ``Frame.terrain`` (built once, on first access)."""
+        return self._pixels[1]
+
+    @property
+    def object_id(self) -> NDArray[np.int32]:
+        """(H, W) object id, as ``Frame.object_id`` (built once, on first access)."""
+        return self._pixels[2]
 
 
 def level_camera_pose(x_m: float, y_m: float, yaw_rad: float, z_m: float) -> NDArray[np.float64]:
@@ -165,7 +267,21 @@ class Renderer:
         origin_x, origin_y = (float(value) for value in world.origin_m)
         max_top_m = float(top_m.max())
         cell_m = float(world.cell_m)
-        self._grid = _Grid(terrain, top_m, object_id, rows, cols, origin_x, origin_y, cell_m, max_top_m)
+        block_top_m = _block_maxima(top_m.reshape(rows, cols), BLOCK_SHIFT)
+        self._grid = _Grid(
+            terrain,
+            top_m,
+            object_id,
+            rows,
+            cols,
+            origin_x,
+            origin_y,
+            cell_m,
+            max_top_m,
+            block_top_m.ravel(),
+            BLOCK_SHIFT,
+            block_top_m.shape[1],
+        )
         yn = (np.arange(camera.height) + 0.5 - camera.cy) / camera.fy
         self._tables = _Tables(
             yn=yn,
@@ -176,6 +292,89 @@ class Renderer:
             sky_rgb=_sky_gradient(yn),
             haze=_haze_table(self.max_range_m),
         )
+        self._pool: list[_Runs] = []
+        self._free_references = -1
+        self._run_first = np.arange(camera.width, dtype=np.int64) * camera.height
+        self._run_first.flags.writeable = False
+
+    def render_runs(self, world_from_cam: NDArray[np.float64]) -> RunFrame:
+        """The labels-only view of ``world_from_cam`` as runs (``RunFrame``): the same march as
+        ``render``, without writing a pixel; its pixel arrays equal ``render(pose, rgb=False)``'s.
+
+        The runs go into buffers of this renderer that no live frame uses (so the memory is reused,
+        not mapped afresh per frame); not thread-safe (one renderer per thread). Raises as
+        ``render``.
+        """
+        pose = check_pose(world_from_cam, "world_from_cam")
+        _check_level(pose)
+        cam = self.camera
+        runs = self._free_buffers()
+        out = _Out(
+            np.empty((0, 0, 3), dtype=np.uint8),
+            np.empty((0, 0), np.float32),
+            np.empty((0, 0), np.uint8),
+            np.empty((0, 0), np.int32),
+            cam.height,
+            *runs,
+        )
+        self._run_kernel(pose, out)
+        first = self._run_first
+        return RunFrame(  # views of the buffers: their references mark the buffers in use
+            width=cam.width,
+            height=cam.height,
+            first=first,
+            end=first + runs.per_column,
+            v0=runs.v0[:],
+            v1=runs.v1[:],
+            run_terrain=runs.terrain[:],
+            run_object=runs.object_id[:],
+            depth_face=runs.depth_face[:],
+            drop=runs.drop[:],
+            sky_rows=runs.sky_rows.copy(),
+            yn=self._tables.yn,
+            inv_yn=self._tables.inv_yn,
+        )
+
+    def _free_buffers(self) -> _Runs:
+        """Run buffers that no frame uses any more (their arrays are referenced only by the pool:
+        a frame holds views of them, and a view of a view keeps the owner as its base), else new
+        ones (pooled while the pool has fewer than ``_POOL_SIZE``). Reused memory is already mapped
+        and cached; fresh memory costs a page fault per 4 KiB, more than the march of a frame."""
+        for runs in self._pool:
+            if _references(runs) == self._free_references:
+                return runs
+        cam = self.camera
+        size = cam.width * cam.height  # at most one run per row of every column
+        runs = _Runs(
+            per_column=np.zeros(cam.width, dtype=np.int64),
+            v0=np.empty(size, dtype=np.int32),
+            v1=np.empty(size, dtype=np.int32),
+            terrain=np.empty(size, dtype=np.uint8),
+            object_id=np.empty(size, dtype=np.int32),
+            depth_face=np.empty(size, dtype=np.float64),
+            drop=np.empty(size, dtype=np.float64),
+            sky_rows=np.empty(cam.width, dtype=np.int32),
+        )
+        if len(self._pool) < _POOL_SIZE:
+            self._pool.append(runs)
+            if self._free_references < 0:
+                self._free_references = _references(runs)  # with no frame: the pool's own
+        return runs
+
+    def _run_kernel(self, pose: NDArray[np.float64], out: _Out) -> None:
+        cam = self.camera
+        x, y, z = (float(value) for value in pose[:3, 3])
+        intrinsics = (float(cam.fx), float(cam.cx), float(cam.fy), float(cam.cy))
+        view = _View(x, y, z, camera_yaw(pose), *intrinsics, self.max_range_m)
+        if self.threads is None:
+            _render_kernel(self._grid, view, self._tables, out)
+            return
+        previous = numba.get_num_threads()
+        numba.set_num_threads(self.threads)  # thread-local in numba: restored below
+        try:
+            _render_kernel(self._grid, view, self._tables, out)
+        finally:
+            numba.set_num_threads(previous)
 
     def render(self, world_from_cam: NDArray[np.float64], *, rgb: bool = True) -> Frame:
         """Render the view of a level camera at ``world_from_cam`` (4x4, optical frame).
@@ -199,19 +398,8 @@ class Renderer:
             terrain=np.empty(shape, dtype=np.uint8),
             object_id=np.empty(shape, dtype=np.int32),
         )
-        x, y, z = (float(value) for value in pose[:3, 3])
-        intrinsics = (float(cam.fx), float(cam.cx), float(cam.fy), float(cam.cy))
-        view = _View(x, y, z, camera_yaw(pose), *intrinsics, self.max_range_m)
-        out = _Out(colour, frame.depth_m, frame.terrain, frame.object_id)
-        if self.threads is None:
-            _render_kernel(self._grid, view, self._tables, out)
-            return frame
-        previous = numba.get_num_threads()
-        numba.set_num_threads(self.threads)  # thread-local in numba: restored below
-        try:
-            _render_kernel(self._grid, view, self._tables, out)
-        finally:
-            numba.set_num_threads(previous)
+        out = _Out(colour, frame.depth_m, frame.terrain, frame.object_id, cam.height, *_NO_RUNS)
+        self._run_kernel(pose, out)
         return frame
 
 
@@ -252,6 +440,28 @@ def _check_labels(
         raise ValueError("world.top_m must be finite")
 
 
+def _references(runs: _Runs) -> int:
+    """The references to the run arrays of a buffer set (a frame's views add one each)."""
+    return (
+        sys.getrefcount(runs.v0)
+        + sys.getrefcount(runs.v1)
+        + sys.getrefcount(runs.terrain)
+        + sys.getrefcount(runs.object_id)
+        + sys.getrefcount(runs.depth_face)
+        + sys.getrefcount(runs.drop)
+    )
+
+
+def _block_maxima(top_m: NDArray[np.float32], shift: int) -> NDArray[np.float32]:
+    """The tallest top of each block of 2**shift x 2**shift cells (the last blocks may be partial)."""
+    size = 1 << shift
+    rows, cols = top_m.shape
+    padded = np.full((-(-rows // size) * size, -(-cols // size) * size), -np.inf, dtype=np.float32)
+    padded[:rows, :cols] = top_m
+    n_rows, n_cols = padded.shape[0] // size, padded.shape[1] // size
+    return padded.reshape(n_rows, size, n_cols, size).max(axis=(1, 3))
+
+
 def _sky_gradient(yn: NDArray[np.float64]) -> NDArray[np.uint8]:
     """(H, 3) sky colour per image row: horizon colour at and below the horizon, bluer above."""
     elevation = np.arctan(-yn)
@@ -284,6 +494,10 @@ class _Grid(NamedTuple):
     cell_m: float
     max_top_m: float
     """The tallest top in the world (for the early stop of a column)."""
+    block_top_m: NDArray[np.float32]
+    """The tallest top of each block of ``2**block_shift`` x ``2**block_shift`` cells, row-major."""
+    block_shift: int
+    n_block_cols: int
 
 
 class _View(NamedTuple):
@@ -314,11 +528,49 @@ class _Tables(NamedTuple):
     haze: NDArray[np.float64]
 
 
+class _Runs(NamedTuple):
+    """Run buffers of a renderer: column u's runs at ``[u * H, u * H + per_column[u])``."""
+
+    per_column: NDArray[np.int64]
+    """(W,) runs per column."""
+    v0: NDArray[np.int32]
+    v1: NDArray[np.int32]
+    terrain: NDArray[np.uint8]
+    object_id: NDArray[np.int32]
+    depth_face: NDArray[np.float64]
+    drop: NDArray[np.float64]
+    sky_rows: NDArray[np.int32]
+
+
+_NO_RUNS = _Runs(
+    np.zeros(0, np.int64),
+    np.zeros(0, np.int32),
+    np.zeros(0, np.int32),
+    np.zeros(0, np.uint8),
+    np.zeros(0, np.int32),
+    np.zeros(0),
+    np.zeros(0),
+    np.zeros(0, np.int32),
+)
+
+
 class _Out(NamedTuple):
+    """Where a render goes: the pixel arrays, or (when ``run_count`` is not empty) the runs."""
+
     rgb: NDArray[np.uint8]
     depth_m: NDArray[np.float32]
     terrain: NDArray[np.uint8]
     object_id: NDArray[np.int32]
+    height: int
+    run_count: NDArray[np.int64]
+    """(W,) runs per column; empty when rendering pixels (the run fields below are then unused)."""
+    run_v0: NDArray[np.int32]
+    run_v1: NDArray[np.int32]
+    run_terrain: NDArray[np.uint8]
+    run_object: NDArray[np.int32]
+    run_depth_face: NDArray[np.float64]
+    run_drop: NDArray[np.float64]
+    sky_rows: NDArray[np.int32]
 
 
 @numba.njit(cache=True, parallel=True)
@@ -327,10 +579,15 @@ def _render_kernel(grid, view, tables, out):
 
     The prange bodies touch the named tuples only through non-inlined calls: numba drops writes to an
     array reached through a named tuple directly inside a prange (numba issues #5872, #7135)."""
-    height, width = out.depth_m.shape
+    height = out.height
+    width = out.run_count.size if out.run_count.size > 0 else out.depth_m.shape[1]
     ybuf = np.empty(width, dtype=np.int64)
     for u in numba.prange(width):
         ybuf[u] = _march_column(u, grid, view, tables, out)
+    if out.run_count.size > 0:
+        for u in range(width):
+            out.sky_rows[u] = ybuf[u]
+        return
     for v in numba.prange(height):  # row-major writes: ~2x faster than column by column
         _sky_row(v, ybuf, tables, out)
 
@@ -354,7 +611,9 @@ def _sky_row(v, ybuf, tables, out):
 @numba.njit(cache=True)
 def _march_column(u, grid, view, tables, out):
     """Fill one column front to back with an exact 2-D DDA; returns the y-buffer (rows < it are sky)."""
-    height = out.depth_m.shape[0]
+    height = out.height
+    runs = out.run_count.size > 0
+    n_runs = 0
     alpha = math.atan((view.cx - (u + 0.5)) / view.fx)
     cos_a = math.cos(alpha)
     dx = math.cos(view.yaw + alpha)
@@ -363,16 +622,59 @@ def _march_column(u, grid, view, tables, out):
     t_start, t_end, _ = _clip(grid.origin_x, grid.n_cols * grid.cell_m, view.x, dx, 0.0, view.max_range_m)
     t_start, t_end, y_entry = _clip(grid.origin_y, grid.n_rows * grid.cell_m, view.y, dy, t_start, t_end)
     if t_start >= t_end:
+        if runs:
+            out.run_count[u] = 0
         return height
     face = _TOP if t_start <= 0.0 else (_FACE_Y if y_entry else _FACE_X)
     col = min(max(math.floor((view.x + dx * t_start - grid.origin_x) / grid.cell_m), 0), grid.n_cols - 1)
     row = min(max(math.floor((view.y + dy * t_start - grid.origin_y) / grid.cell_m), 0), grid.n_rows - 1)
-    step_c, t_delta_x, t_next_x = _dda_axis(view.x - grid.origin_x, dx, col, grid.cell_m)
-    step_r, t_delta_y, t_next_y = _dda_axis(view.y - grid.origin_y, dy, row, grid.cell_m)
+    step_c, t_delta_x, t_first_x = _dda_axis(view.x - grid.origin_x, dx, col, grid.cell_m)
+    step_r, t_delta_y, t_first_y = _dda_axis(view.y - grid.origin_y, dy, row, grid.cell_m)
+    # The k-th x boundary is crossed at t_first_x + k * t_delta_x (a product, not a running sum, so
+    # that a block can be crossed in one jump and leave the DDA as stepping through it would).
+    n_x = n_y = 0
+    t_next_x, t_next_y = t_first_x, t_first_y
     ybuf = height
     slope_ca, t_stop = _thresholds(ybuf, view, grid.max_top_m, cos_a, t_end)
     r_in = t_start
+    shift = grid.block_shift
+    mask = (1 << shift) - 1
+    block = -1  # the block of the cell tested last (its bound is taken once, on entry)
     while True:
+        here = (row >> shift) * grid.n_block_cols + (col >> shift)
+        if here != block:
+            # Steps left inside the block on each axis before the step that leaves it.
+            left_x = mask - (col & mask) if step_c > 0 else (col & mask if step_c < 0 else 0)
+            left_y = mask - (row & mask) if step_r > 0 else (row & mask if step_r < 0 else 0)
+            exit_x = t_first_x + (n_x + left_x) * t_delta_x
+            exit_y = t_first_y + (n_y + left_y) * t_delta_y
+            if not _block_may_fill(grid, view, here, r_in, min(min(exit_x, exit_y), t_end), slope_ca):
+                # No cell of the block can fill a row: jump to the cell after it. The DDA takes an x
+                # step iff t_next_x < t_next_y, so it leaves through x iff exit_x < exit_y, after
+                # the y steps crossed no later than exit_x (through y: the x steps before exit_y).
+                if exit_x < exit_y:
+                    r_out = max(min(exit_x, t_end), r_in)
+                    m = _steps_until(t_first_y, t_delta_y, n_y, left_y, exit_x, True)
+                    n_x += left_x + 1
+                    col += (left_x + 1) * step_c
+                    n_y += m
+                    row += m * step_r
+                    face = _FACE_X
+                else:
+                    r_out = max(min(exit_y, t_end), r_in)
+                    m = _steps_until(t_first_x, t_delta_x, n_x, left_x, exit_y, False)
+                    n_y += left_y + 1
+                    row += (left_y + 1) * step_r
+                    n_x += m
+                    col += m * step_c
+                    face = _FACE_Y
+                if r_out >= t_stop or col < 0 or col >= grid.n_cols or row < 0 or row >= grid.n_rows:
+                    break
+                r_in = r_out
+                t_next_x = t_first_x + n_x * t_delta_x
+                t_next_y = t_first_y + n_y * t_delta_y
+                continue
+            block = here
         next_face = _FACE_X if t_next_x < t_next_y else _FACE_Y
         r_out = max(min(min(t_next_x, t_next_y), t_end), r_in)  # max: a ray starting on a cell edge
         cell = row * grid.n_cols + col
@@ -382,7 +684,12 @@ def _march_column(u, grid, view, tables, out):
         if drop <= slope_ca * (r_out if drop > 0.0 else r_in) + 1e-9:
             new_ybuf = _first_row(drop, r_in, r_out, view, cos_a, height)
             if new_ybuf < ybuf:
-                _fill(u, new_ybuf, ybuf, cell, row, col, face, r_in, cos_a, grid, view, tables, out)
+                if runs:
+                    n_runs = _emit(
+                        u * height, n_runs, new_ybuf, ybuf, cell, r_in, cos_a, grid, view, tables, out
+                    )
+                else:
+                    _fill(u, new_ybuf, ybuf, cell, row, col, face, r_in, cos_a, grid, view, tables, out)
                 ybuf = new_ybuf
                 if ybuf <= 0:
                     break
@@ -393,15 +700,145 @@ def _march_column(u, grid, view, tables, out):
         face = next_face
         if next_face == _FACE_X:
             col += step_c
-            t_next_x += t_delta_x
+            n_x += 1
+            t_next_x = t_first_x + n_x * t_delta_x
             if col < 0 or col >= grid.n_cols:
                 break
         else:
             row += step_r
-            t_next_y += t_delta_y
+            n_y += 1
+            t_next_y = t_first_y + n_y * t_delta_y
             if row < 0 or row >= grid.n_rows:
                 break
+    if runs:
+        out.run_count[u] = n_runs
     return ybuf
+
+
+@numba.njit(cache=True, inline="always")
+def _emit(base, n_runs, v_begin, v_end, cell, r_in, cos_a, grid, view, tables, out):
+    """Record rows [v_begin, v_end) of a column as a run of ``cell`` (the values ``_fill`` uses);
+    returns the column's run count.
+
+    The run is merged into the column's last run (the rows just below, v_end = its v0) when it is
+    the same surface seen the same way: the same labels and top, and every new row on the top plane
+    at a depth ``drop / yn`` that is not below the new cell's face; the last run's face is nearer,
+    so its depth formula gives the new rows the same depths, bit for bit (flat ground seen over
+    many cells becomes one run)."""
+    drop = view.z - grid.top_m[cell]
+    face = r_in * cos_a
+    label = grid.terrain[cell]
+    obj = grid.object_id[cell]
+    if n_runs > 0:
+        last = base + n_runs - 1
+        slope = tables.yn[v_end - 1]  # the largest slope of the new rows: the nearest top-plane row
+        if (
+            out.run_drop[last] == drop
+            and out.run_terrain[last] == label
+            and out.run_object[last] == obj
+            and tables.yn[v_begin] > 0.0
+            and drop > slope * face
+            and drop * tables.inv_yn[v_end - 1] >= face
+        ):
+            out.run_v0[last] = v_begin
+            return n_runs
+    index = base + n_runs
+    out.run_v0[index] = v_begin
+    out.run_v1[index] = v_end
+    out.run_terrain[index] = label
+    out.run_object[index] = obj
+    out.run_depth_face[index] = face
+    out.run_drop[index] = drop
+    return n_runs + 1
+
+
+def _paint_runs(
+    frame: RunFrame, depth: NDArray[np.float32], terrain: NDArray[np.uint8], object_id: NDArray[np.int32]
+) -> None:
+    _paint_kernel(
+        frame.first,
+        frame.end,
+        frame.v0,
+        frame.v1,
+        frame.run_terrain,
+        frame.run_object,
+        frame.depth_face,
+        frame.drop,
+        frame.sky_rows,
+        frame.yn,
+        frame.inv_yn,
+        depth,
+        terrain,
+        object_id,
+    )
+
+
+@numba.njit(cache=True)
+def _paint_kernel(
+    first,
+    end,
+    v0,
+    v1,
+    run_terrain,
+    run_object,
+    depth_face,
+    drop,
+    sky_rows,
+    yn,
+    inv_yn,
+    depth,
+    terrain,
+    object_id,
+):
+    """The pixel arrays of a run frame: each run's rows with ``_fill``'s depth, sky above them."""
+    for u in range(first.size):
+        for i in range(first[u], end[u]):
+            face = depth_face[i]
+            for v in range(v0[i], v1[i]):
+                slope = yn[v]
+                if slope > 0.0 and drop[i] > slope * face:
+                    depth[v, u] = max(drop[i] * inv_yn[v], face)
+                else:
+                    depth[v, u] = face
+                terrain[v, u] = run_terrain[i]
+                object_id[v, u] = run_object[i]
+    for u in range(sky_rows.size):
+        for v in range(sky_rows[u]):
+            depth[v, u] = np.inf
+            terrain[v, u] = SKY
+            object_id[v, u] = -1
+
+
+@numba.njit(cache=True, inline="always")
+def _block_may_fill(grid, view, block, r_in, r_exit, slope_ca):
+    """Whether a cell of ``block`` that the ray crosses between ``r_in`` and ``r_exit`` may pass the
+    cell pre-test (a superset): with the block's tallest top, at the larger of the thresholds
+    slope_ca * r at the two ends (a cell's lies between them); margins far above float rounding."""
+    r_exit = r_exit * (1.0 + 1e-9) + 1e-6
+    drop = view.z - grid.block_top_m[block]
+    return drop <= max(slope_ca * r_in, slope_ca * r_exit) + 1e-6
+
+
+@numba.njit(cache=True, inline="always")
+def _steps_until(t_first, t_delta, n, most, t, inclusive):
+    """How many of the next ``most`` boundaries of an axis, t_first + (n + j) t_delta for
+    j = 0, 1, ..., are crossed at or before t (``inclusive``) or before it: the DDA's steps on that
+    axis before its step at t on the other one. An estimate by division, made exact by comparing."""
+    if most <= 0:
+        return 0
+    j = 0
+    if t_delta < 1e29:
+        j = min(max(math.floor((t - t_first) / t_delta) - n, 0), most)
+    while j > 0 and not _crossed(t_first + (n + j - 1) * t_delta, t, inclusive):
+        j -= 1
+    while j < most and _crossed(t_first + (n + j) * t_delta, t, inclusive):
+        j += 1
+    return j
+
+
+@numba.njit(cache=True, inline="always")
+def _crossed(boundary, t, inclusive):
+    return boundary <= t if inclusive else boundary < t
 
 
 @numba.njit(cache=True, inline="always")

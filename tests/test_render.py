@@ -530,6 +530,7 @@ def test_a_run_frame_has_the_pixels_of_a_label_render(scene: World) -> None:
     """``render_runs`` is the same march: its pixel arrays are ``render(rgb=False)``'s, bit for bit,
     and its runs tile every column below the sky exactly once, front (bottom) to back (top)."""
     renderer = Renderer(scene, CAMERA, max_range_m=1200.0, threads=1)
+    parallel = Renderer(scene, CAMERA, max_range_m=1200.0)  # numba's threads (both cores here)
     merged = 0
     for pose in scene_poses(scene).values():
         pixels, runs = renderer.render(pose, rgb=False), renderer.render_runs(pose)
@@ -546,6 +547,10 @@ def test_a_run_frame_has_the_pixels_of_a_label_render(scene: World) -> None:
             else:
                 assert runs.sky_rows[u] == CAMERA.height
         merged += int(np.sum(runs.v1 - runs.v0 > 1))
+        threaded = parallel.render_runs(pose)  # columns in parallel, each in its own buffer stretch
+        assert np.array_equal(threaded.end - threaded.first, runs.end - runs.first)
+        for name in ("depth_m", "terrain", "object_id"):
+            assert np.array_equal(getattr(threaded, name), getattr(runs, name)), name
         assert runs.n_runs < np.count_nonzero(pixels.terrain != SKY) or runs.n_runs == 0
     assert merged > 0
 

@@ -317,8 +317,12 @@ class Renderer:
             cam.height,
             *runs,
         )
-        self._run_kernel(pose, out)
-        first = self._run_first
+        if self.threads == 1 or (self.threads is None and numba.get_num_threads() == 1):
+            first = np.empty(cam.width, dtype=np.int64)
+            _render_runs_serial(self._grid, self._view(pose), self._tables, out, first)
+        else:
+            self._run_kernel(pose, out)
+            first = self._run_first
         return RunFrame(  # views of the buffers: their references mark the buffers in use
             width=cam.width,
             height=cam.height,
@@ -361,11 +365,14 @@ class Renderer:
                 self._free_references = _references(runs)  # with no frame: the pool's own
         return runs
 
-    def _run_kernel(self, pose: NDArray[np.float64], out: _Out) -> None:
+    def _view(self, pose: NDArray[np.float64]) -> _View:
         cam = self.camera
         x, y, z = (float(value) for value in pose[:3, 3])
         intrinsics = (float(cam.fx), float(cam.cx), float(cam.fy), float(cam.cy))
-        view = _View(x, y, z, camera_yaw(pose), *intrinsics, self.max_range_m)
+        return _View(x, y, z, camera_yaw(pose), *intrinsics, self.max_range_m)
+
+    def _run_kernel(self, pose: NDArray[np.float64], out: _Out) -> None:
+        view = self._view(pose)
         if self.threads is None:
             _render_kernel(self._grid, view, self._tables, out)
             return
@@ -583,13 +590,25 @@ def _render_kernel(grid, view, tables, out):
     width = out.run_count.size if out.run_count.size > 0 else out.depth_m.shape[1]
     ybuf = np.empty(width, dtype=np.int64)
     for u in numba.prange(width):
-        ybuf[u] = _march_column(u, grid, view, tables, out)
+        ybuf[u] = _march_column(u, u * height, grid, view, tables, out)
     if out.run_count.size > 0:
         for u in range(width):
             out.sky_rows[u] = ybuf[u]
         return
     for v in numba.prange(height):  # row-major writes: ~2x faster than column by column
         _sky_row(v, ybuf, tables, out)
+
+
+@numba.njit(cache=True)
+def _render_runs_serial(grid, view, tables, out, first):
+    """The runs of every column, one column after the other, packed: column u's runs start at
+    ``first[u]``, right after column u - 1's (with one thread, so that a frame's runs take a few
+    pages of memory, not one per column of each buffer: ~4x fewer page and cache misses)."""
+    base = 0
+    for u in range(first.size):
+        first[u] = base
+        out.sky_rows[u] = _march_column(u, base, grid, view, tables, out)
+        base += out.run_count[u]
 
 
 @numba.njit(cache=True)
@@ -609,11 +628,17 @@ def _sky_row(v, ybuf, tables, out):
 
 
 @numba.njit(cache=True)
-def _march_column(u, grid, view, tables, out):
+def _march_column(u, base, grid, view, tables, out):
     """Fill one column front to back with an exact 2-D DDA; returns the y-buffer (rows < it are sky)."""
     height = out.height
     runs = out.run_count.size > 0
     n_runs = 0
+    # The arrays the loop reads and writes, taken out of their named tuples once: an access through
+    # the tuple inside the loop costs far more than the access itself (measured: ~190 ns a run).
+    terrain, object_id, top_m, block_top_m = grid.terrain, grid.object_id, grid.top_m, grid.block_top_m
+    yn, inv_yn = tables.yn, tables.inv_yn
+    run_v0, run_v1, run_terrain, run_object = out.run_v0, out.run_v1, out.run_terrain, out.run_object
+    run_depth_face, run_drop = out.run_depth_face, out.run_drop
     alpha = math.atan((view.cx - (u + 0.5)) / view.fx)
     cos_a = math.cos(alpha)
     dx = math.cos(view.yaw + alpha)
@@ -648,7 +673,7 @@ def _march_column(u, grid, view, tables, out):
             left_y = mask - (row & mask) if step_r > 0 else (row & mask if step_r < 0 else 0)
             exit_x = t_first_x + (n_x + left_x) * t_delta_x
             exit_y = t_first_y + (n_y + left_y) * t_delta_y
-            if not _block_may_fill(grid, view, here, r_in, min(min(exit_x, exit_y), t_end), slope_ca):
+            if not _block_may_fill(view, block_top_m[here], r_in, min(min(exit_x, exit_y), t_end), slope_ca):
                 # No cell of the block can fill a row: jump to the cell after it. The DDA takes an x
                 # step iff t_next_x < t_next_y, so it leaves through x iff exit_x < exit_y, after
                 # the y steps crossed no later than exit_x (through y: the x steps before exit_y).
@@ -678,7 +703,7 @@ def _march_column(u, grid, view, tables, out):
         next_face = _FACE_X if t_next_x < t_next_y else _FACE_Y
         r_out = max(min(min(t_next_x, t_next_y), t_end), r_in)  # max: a ray starting on a cell edge
         cell = row * grid.n_cols + col
-        drop = view.z - grid.top_m[cell]
+        drop = view.z - top_m[cell]
         # Division-free pre-test, a superset of the exact test in _first_row: can this column reach
         # above the y-buffer, at its nearer distance (top above the camera) or farther (below)?
         if drop <= slope_ca * (r_out if drop > 0.0 else r_in) + 1e-9:
@@ -686,7 +711,22 @@ def _march_column(u, grid, view, tables, out):
             if new_ybuf < ybuf:
                 if runs:
                     n_runs = _emit(
-                        u * height, n_runs, new_ybuf, ybuf, cell, r_in, cos_a, grid, view, tables, out
+                        base,
+                        n_runs,
+                        new_ybuf,
+                        ybuf,
+                        drop,
+                        r_in * cos_a,
+                        terrain[cell],
+                        object_id[cell],
+                        yn,
+                        inv_yn,
+                        run_v0,
+                        run_v1,
+                        run_terrain,
+                        run_object,
+                        run_depth_face,
+                        run_drop,
                     )
                 else:
                     _fill(u, new_ybuf, ybuf, cell, row, col, face, r_in, cos_a, grid, view, tables, out)
@@ -716,39 +756,51 @@ def _march_column(u, grid, view, tables, out):
 
 
 @numba.njit(cache=True, inline="always")
-def _emit(base, n_runs, v_begin, v_end, cell, r_in, cos_a, grid, view, tables, out):
-    """Record rows [v_begin, v_end) of a column as a run of ``cell`` (the values ``_fill`` uses);
-    returns the column's run count.
+def _emit(
+    base,
+    n_runs,
+    v_begin,
+    v_end,
+    drop,
+    face,
+    label,
+    obj,
+    yn,
+    inv_yn,
+    run_v0,
+    run_v1,
+    run_terrain,
+    run_object,
+    run_depth_face,
+    run_drop,
+):
+    """Record rows [v_begin, v_end) of a column as a run of a cell (labels, its top's ``drop`` below
+    the camera and its ``face`` depth: the values ``_fill`` uses); returns the column's run count.
 
     The run is merged into the column's last run (the rows just below, v_end = its v0) when it is
     the same surface seen the same way: the same labels and top, and every new row on the top plane
     at a depth ``drop / yn`` that is not below the new cell's face; the last run's face is nearer,
     so its depth formula gives the new rows the same depths, bit for bit (flat ground seen over
     many cells becomes one run)."""
-    drop = view.z - grid.top_m[cell]
-    face = r_in * cos_a
-    label = grid.terrain[cell]
-    obj = grid.object_id[cell]
     if n_runs > 0:
         last = base + n_runs - 1
-        slope = tables.yn[v_end - 1]  # the largest slope of the new rows: the nearest top-plane row
         if (
-            out.run_drop[last] == drop
-            and out.run_terrain[last] == label
-            and out.run_object[last] == obj
-            and tables.yn[v_begin] > 0.0
-            and drop > slope * face
-            and drop * tables.inv_yn[v_end - 1] >= face
+            run_drop[last] == drop
+            and run_terrain[last] == label
+            and run_object[last] == obj
+            and yn[v_begin] > 0.0
+            and drop > yn[v_end - 1] * face  # the largest slope of the new rows: the nearest row
+            and drop * inv_yn[v_end - 1] >= face
         ):
-            out.run_v0[last] = v_begin
+            run_v0[last] = v_begin
             return n_runs
     index = base + n_runs
-    out.run_v0[index] = v_begin
-    out.run_v1[index] = v_end
-    out.run_terrain[index] = label
-    out.run_object[index] = obj
-    out.run_depth_face[index] = face
-    out.run_drop[index] = drop
+    run_v0[index] = v_begin
+    run_v1[index] = v_end
+    run_terrain[index] = label
+    run_object[index] = obj
+    run_depth_face[index] = face
+    run_drop[index] = drop
     return n_runs + 1
 
 
@@ -810,12 +862,12 @@ def _paint_kernel(
 
 
 @numba.njit(cache=True, inline="always")
-def _block_may_fill(grid, view, block, r_in, r_exit, slope_ca):
-    """Whether a cell of ``block`` that the ray crosses between ``r_in`` and ``r_exit`` may pass the
-    cell pre-test (a superset): with the block's tallest top, at the larger of the thresholds
+def _block_may_fill(view, block_top_m, r_in, r_exit, slope_ca):
+    """Whether a cell of a block that the ray crosses between ``r_in`` and ``r_exit`` may pass the
+    cell pre-test (a superset): with the block's tallest top ``block_top_m``, at the larger of the thresholds
     slope_ca * r at the two ends (a cell's lies between them); margins far above float rounding."""
     r_exit = r_exit * (1.0 + 1e-9) + 1e-6
-    drop = view.z - grid.block_top_m[block]
+    drop = view.z - block_top_m
     return drop <= max(slope_ca * r_in, slope_ca * r_exit) + 1e-6
 
 

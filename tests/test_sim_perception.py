@@ -1005,12 +1005,17 @@ def test_run_frames_give_the_statistics_and_scores_of_pixel_frames(scene: str) -
     renderer = Renderer(world, camera, max_range_m=1200.0, threads=1)
     boxes = np.concatenate([tile_boxes(image_box(camera), 1, 4), *pyramid_boxes(image_box(camera))])
     goal_px = 0
-    for k, (pose, instruction) in enumerate(real_views(world)):
+    views = real_views(world)
+    # the default profile on every view; on a few, a config whose depth weights reach past 1 at the
+    # camera's drop (far_depth_m below it) with a power that is not whole, and another sector band
+    odd = SimPerceptionConfig(far_depth_m=0.5, far_weight_power=2.5, near_min_m=1.0, near_max_m=3.0)
+    cases = [(view, SimPerceptionConfig()) for view in views] + [(view, odd) for view in views[:4]]
+    for k, ((pose, instruction), config) in enumerate(cases):
         pixels, runs = renderer.render(pose, rgb=False), renderer.render_runs(pose)
         assert isinstance(runs, RunFrame)
         scores = []
         for frame in (pixels, runs):
-            sim = SimPerception(world, np.random.default_rng(k))
+            sim = SimPerception(world, np.random.default_rng(k), config)
             phrases = sim.parse_instruction(instruction)
             obs = Observation(
                 rgb=np.zeros((480, 640, 3), np.uint8),

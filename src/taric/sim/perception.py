@@ -1445,13 +1445,19 @@ def _add_power(sums, k, c, p, q, scale, suffix, row_cell, next_row):
 
 @numba.njit(cache=True, inline="always")
 def _weight(d, far_depth_m, power, whole):
+    """w(d) = min(1, d / far_depth_m) ** power (a whole power >= 0 by repeated multiplication)."""
     x = min(1.0, max(d, 0.0) / far_depth_m)
     if whole < 0:
         return x**power
-    weight = 1.0
+    return _whole_power(x, whole)
+
+
+@numba.njit(cache=True, inline="always")
+def _whole_power(x, whole):
+    result = 1.0
     for _ in range(whole):
-        weight *= x
-    return weight
+        result *= x
+    return result
 
 
 @numba.njit(cache=True)
@@ -1501,14 +1507,24 @@ def _run_named_weight_cells(
                 _add_constant(sums, k, c, v0[i], v1[i], 1.0, row_cell, next_row)
                 continue
             a, b = _top_rows(v0[i], v1[i], drop[i], face, yn)
-            face_weight = _weight(d_face, far_depth_m, power, whole)
-            _add_constant(sums, k, c, v0[i], a, face_weight, row_cell, next_row)
-            _add_constant(sums, k, c, b, v1[i], face_weight, row_cell, next_row)
+            if a > v0[i] or b < v1[i]:  # rows on the front face
+                face_weight = _weight(d_face, far_depth_m, power, whole)
+                _add_constant(sums, k, c, v0[i], a, face_weight, row_cell, next_row)
+                _add_constant(sums, k, c, b, v1[i], face_weight, row_cell, next_row)
             if a < b:
-                near = _first_under(a, b, far_depth_m, drop[i], face, yn, inv_yn)
-                _add_constant(sums, k, c, a, near, 1.0, row_cell, next_row)
-                scale = (drop[i] / far_depth_m) ** power
-                _add_power(sums, k, c, near, b, scale, suffix, row_cell, next_row)
+                # the top's rows as deep as far_depth_m or deeper (weight 1) come first
+                if _run_depth(a, drop[i], face, yn, inv_yn) < far_depth_m:
+                    near = a
+                elif _run_depth(b - 1, drop[i], face, yn, inv_yn) >= far_depth_m:
+                    near = b
+                else:
+                    near = _first_under(a, b, far_depth_m, drop[i], face, yn, inv_yn)
+                if near > a:
+                    _add_constant(sums, k, c, a, near, 1.0, row_cell, next_row)
+                if near < b:
+                    ratio = drop[i] / far_depth_m  # may exceed 1: not clamped, unlike a weight
+                    scale = _whole_power(ratio, whole) if whole >= 0 else ratio**power
+                    _add_power(sums, k, c, near, b, scale, suffix, row_cell, next_row)
     return sums
 
 

@@ -154,14 +154,15 @@ as ``np.quantile``'s linear interpolation between the same two order statistics,
 cumulative counts in order of traversability.
 
 **Run frames.** A ``taric.sim.render.RunFrame`` (what the benchmark renders: one record per cell a
-column's march fills, ~2,000-25,000 of them instead of 307,200 pixels) is read without building its
-pixels: the same three statistics are summed over the runs by kernels of their own. A run's labels
-are constant and its depth per row follows from its two numbers with the renderer's arithmetic,
-rounded to float32 as a pixel frame stores it, and it falls with the row over the rows that see a
-cell's top (constant over its front face), so the rows of a run inside a depth band are an interval
-found by bisection: the object pixel counts per cell and the sectors' class counts, reach counts and
-curb depths are those of the pixel frame exactly, and so are the sector scores. The depth weights of
-a top plane are summed in closed form (suffix sums of 1 / yn ** power over the rows), equal to the
+column's march fills, a few thousand to ~20,000 instead of 307,200 pixels) is read without building
+its pixels: the same three statistics are summed over the runs by kernels of their own. A run's
+labels are constant and its depth per row follows from its two numbers (``run_depth_m``, the
+renderer's arithmetic), rounded to float32 as a pixel frame stores it; it falls with the row over
+the rows that see a cell's top and is constant over its front face, so the rows of a run inside a
+depth band are an interval, found from a guess (yn is linear in the row) checked against the exact
+depths. The object pixel counts per cell and the sectors' class counts, reach counts and curb
+depths are those of the pixel frame exactly, and so are the sector scores. The depth weights of a
+top plane are summed in closed form (suffix sums of 1 / yn ** power over the rows), equal to the
 pixel sums up to float rounding (~1e-7 relative: the pixel path rounds each depth to float32 first).
 The draws are the same, in the same order. ``tests/test_sim_perception.py`` checks both on views of
 both scenes, the goal 100-500 m away among them.
@@ -183,7 +184,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from taric.perception.base import Perception
 from taric.perception.vlm import split_instruction
-from taric.sim.render import RunFrame
+from taric.sim.render import RunFrame, run_depth_m
 from taric.sim.world import TERRAIN, Terrain, World
 from taric.traversability import sector_columns_px
 from taric.types import Observation, Phrases
@@ -1314,10 +1315,7 @@ def _sector_counts(depth, terrain, top, columns, near_min_m, near_max_m, reach_m
 @numba.njit(cache=True, inline="always")
 def _run_depth(v, drop, face, yn, inv_yn):
     """Row v's depth in a run, as the pixel frame holds it (float32), in float64."""
-    slope = yn[v]
-    if slope > 0.0 and drop > slope * face:
-        return np.float64(np.float32(max(drop * inv_yn[v], face)))
-    return np.float64(np.float32(face))
+    return np.float64(np.float32(run_depth_m(v, drop, face, yn, inv_yn)))
 
 
 @numba.njit(cache=True, inline="always")
@@ -1546,7 +1544,7 @@ def _run_sector_counts(
     reach_m,
 ):
     """``_sector_counts`` from runs, exactly: a face segment's rows share one depth, a top plane's
-    depth falls with v, so the rows in the depth band are an interval found by bisection."""
+    depth falls with v, so the rows in the depth band are an interval (``_first_row_past``)."""
     n_sectors = columns.shape[0]
     counts = np.zeros((n_sectors, 256), dtype=np.int64)
     reach = np.zeros((n_sectors, 256), dtype=np.int64)

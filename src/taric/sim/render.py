@@ -98,6 +98,7 @@ __all__ = [
     "Renderer",
     "RunFrame",
     "level_camera_pose",
+    "run_depth_m",
 ]
 
 DEFAULT_CAMERA = PinholeCamera.from_hfov(640, 480, math.radians(90.0))
@@ -158,13 +159,15 @@ class RunFrame:
     depth_face)`` where ``yn[v] > 0`` and ``drop > yn[v] * depth_face`` (its ray is above the top at
     the cell's entry), else the vertical front face at ``depth_face``; ``drop`` is the camera's
     height above the top, ``depth_face`` the entry distance times cos(alpha), and ``yn[v] = (v + 0.5
-    - cy) / fy``, the same arithmetic as the pixel kernel's, so the depth rounded to float32 is the
-    pixel frame's bit for bit. Rows ``[0, sky_rows[u])`` of column u are sky. About 25,000 runs stand
-    for the 307,200 pixels of a 640 x 480 frame: what ``SimPerception`` reads, summed over runs.
+    - cy) / fy`` (``run_depth_m``, the pixel kernel's arithmetic), so the depth rounded to float32
+    is the pixel frame's bit for bit. Rows ``[0, sky_rows[u])`` of column u are sky. A few thousand
+    runs (flat streets) to ~20,000 (hilly Wild) stand for the 307,200 pixels of a 640 x 480 frame:
+    what ``SimPerception`` reads, summed over runs.
 
     ``depth_m``, ``terrain`` and ``object_id`` are the pixel arrays of ``Frame``, equal to
     ``Renderer.render(pose, rgb=False)``'s, built on first access (for any reader of pixels); ``rgb``
-    is None. The arrays are fresh per frame and must not be changed in place.
+    is None. The run arrays are views of the renderer's buffers, which it reuses only once no frame
+    and no array taken from one refers to them; they must not be changed in place.
     """
 
     width: int
@@ -536,7 +539,9 @@ class _Tables(NamedTuple):
 
 
 class _Runs(NamedTuple):
-    """Run buffers of a renderer: column u's runs at ``[u * H, u * H + per_column[u])``."""
+    """Run buffers of a renderer: column u's runs at ``[first[u], first[u] + per_column[u])``, with
+    ``first[u] = u * H`` when columns are marched in parallel, packed one after the other with one
+    thread (``Renderer.render_runs``)."""
 
     per_column: NDArray[np.int64]
     """(W,) runs per column."""
@@ -845,13 +850,8 @@ def _paint_kernel(
     """The pixel arrays of a run frame: each run's rows with ``_fill``'s depth, sky above them."""
     for u in range(first.size):
         for i in range(first[u], end[u]):
-            face = depth_face[i]
             for v in range(v0[i], v1[i]):
-                slope = yn[v]
-                if slope > 0.0 and drop[i] > slope * face:
-                    depth[v, u] = max(drop[i] * inv_yn[v], face)
-                else:
-                    depth[v, u] = face
+                depth[v, u] = run_depth_m(v, drop[i], depth_face[i], yn, inv_yn)
                 terrain[v, u] = run_terrain[i]
                 object_id[v, u] = run_object[i]
     for u in range(sky_rows.size):
@@ -859,6 +859,17 @@ def _paint_kernel(
             depth[v, u] = np.inf
             terrain[v, u] = SKY
             object_id[v, u] = -1
+
+
+@numba.njit(cache=True, inline="always")
+def run_depth_m(v, drop, face, yn, inv_yn):
+    """Row v's z-depth in a run (float64, before the frame's float32): the top plane at
+    ``drop / yn[v]`` (not nearer than the face) where the row's ray is above the top at the cell's
+    entry, else the front face at ``face``; ``_fill``'s arithmetic, so the two agree bit for bit."""
+    slope = yn[v]
+    if slope > 0.0 and drop > slope * face:
+        return max(drop * inv_yn[v], face)
+    return face
 
 
 @numba.njit(cache=True, inline="always")

@@ -40,6 +40,9 @@ class ScriptedPerception(Perception):
 
     goal_in_world: np.ndarray = field(default_factory=lambda: np.array([40.0, 20.0, 1.0]))
     goal_visible: bool = False
+    goal_height_m: float = 0.0
+    """> 0: the goal stands from ``goal_in_world`` up this far, and lights every tile its vertical
+    segment crosses (a standing object); 0: a point that lights the tile it projects into."""
     exploration_scores: np.ndarray = field(default_factory=lambda: np.array([0.2, 0.9, 0.3, 0.1]))
     sector_scores: np.ndarray = field(default_factory=lambda: np.full(10, 0.9))
     fail: set[str] = field(default_factory=set)
@@ -65,12 +68,20 @@ class ScriptedPerception(Perception):
             pixel, in_front = obs.camera.project(
                 transform_points(invert_pose(obs.world_from_cam), self.goal_in_world)
             )
+            top = pixel
+            if self.goal_height_m > 0.0:
+                top, _ = obs.camera.project(
+                    transform_points(
+                        invert_pose(obs.world_from_cam),
+                        self.goal_in_world + np.array([0.0, 0.0, self.goal_height_m]),
+                    )
+                )
             if in_front:
                 inside = (
                     (boxes_px[:, 0] <= pixel[0])
                     & (pixel[0] < boxes_px[:, 2])
-                    & (boxes_px[:, 1] <= pixel[1])
-                    & (pixel[1] < boxes_px[:, 3])
+                    & (boxes_px[:, 1] <= max(pixel[1], top[1]))
+                    & (min(pixel[1], top[1]) < boxes_px[:, 3])
                 )
                 scores[inside] = 0.9
         return scores

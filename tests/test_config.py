@@ -87,3 +87,20 @@ def test_paper_literal_preset() -> None:
     literal = TaricConfig().ablation("paper_literal")
     assert (literal.cues.focus, literal.memory.bootstrap) == ("coarse", "paper")
     assert TaricConfig().cues.focus == "fine"
+
+
+def test_stop_config_is_validated() -> None:
+    from taric.config import StopConfig
+
+    assert TaricConfig().stop == StopConfig() and StopConfig().range_m < 3.0  # inside the success radius
+    for bad in (
+        {"range_m": 0.0},
+        {"range_m": math.inf},
+        {"tile_score": 0.0},
+        {"memory_gate_m": -1.0},
+        {"memory_gate_m": math.nan},
+    ):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            StopConfig(**bad)
+    with pytest.raises(ValueError, match="enabled"):
+        StopConfig(enabled=1)  # type: ignore[arg-type]

@@ -184,3 +184,45 @@ def test_pixel_bearing_world_yaw() -> None:
         assert pixel_bearing(camera, cam, [0.0, 240.0]) == pytest.approx(
             math.atan2(math.sin(yaw + math.pi / 4), math.cos(yaw + math.pi / 4))
         )
+
+
+def test_apparent_goal_point_meets_the_ground_under_the_lowest_lit_tile_row() -> None:
+    """Known answer: a level camera 0.8 m above flat ground, focal 320 px; a standing goal lights
+    fine tiles (column 6 of 12, over the whole 640 x 480 image) from row 3 (v 180-240, above the
+    horizon v = 240) down to its foot in row 5, whose centre (346.7, 330) px has a ray meeting the
+    ground 0.8 * 320 / 90 = 2.844 m ahead and 26.67 * 2.844 / 320 m right."""
+    from taric.cues import apparent_goal_point
+    from taric.geometry import forward_camera_pose, pose_from_xy_yaw
+
+    camera = PinholeCamera.from_hfov(640, 480, math.radians(90.0))
+    cam = forward_camera_pose(pose_from_xy_yaw(10.0, 5.0, 0.0, z_m=2.0), 0.8)
+    region = np.array([0.0, 0.0, 640.0, 480.0])
+
+    def point(scores, camera_pose=cam, ground_z_m=2.0):
+        return apparent_goal_point(scores.ravel(), region, camera, camera_pose, ground_z_m, 0.5)
+
+    scores = np.zeros((8, 12))
+    scores[3:6, 6] = 0.9
+    scores[1:3, 3] = 0.9  # a thing above the horizon (its foot too): not where the goal stands
+    forward = 0.8 * 320.0 / 90.0
+    np.testing.assert_allclose(
+        point(scores), [10.0 + forward, 5.0 - (6.5 * 640 / 12 - 320.0) * forward / 320.0]
+    )
+    # the same tiles with the robot turned: the point turns with it
+    turned = point(scores, forward_camera_pose(pose_from_xy_yaw(10.0, 5.0, 0.5, 2.0), 0.8))
+    assert math.dist(turned, (10.0, 5.0)) == pytest.approx(math.dist(point(scores), (10.0, 5.0)))
+    assert point(scores, ground_z_m=2.9) is None  # ground above the camera
+    ground = np.zeros((8, 12))
+    ground[4:, :8] = 0.95  # a lit patch of ground that shares a word: below the horizon only
+    assert point(ground) is None
+    broken = scores.copy()
+    broken[4, 6] = 0.4  # a single unlit tile in the run: it still stands
+    np.testing.assert_allclose(point(broken), point(scores))
+    broken[3, 6] = 0.4  # two: the run from the foot stays below the horizon
+    assert point(broken) is None
+    assert point(np.zeros((8, 12))) is None
+    close = scores.copy()
+    close[3:7, 7] = 0.6  # another column's foot in row 6: 0.8 * 320 / 150 ahead
+    assert point(close)[0] == pytest.approx(10.0 + 0.8 * 320.0 / 150.0)
+    close[7, 7] = 0.6  # lit down to the bottom row: no foot seen there, column 6 stands
+    np.testing.assert_allclose(point(close), point(scores))

@@ -104,10 +104,12 @@ class Shuttle(Scripted):
 
 
 def test_taric_reaches_a_goal_in_the_open(world) -> None:
+    """TARIC stops itself at the door (stop rule "self"), within 3 m of it and seeing it."""
     rng = np.random.default_rng(0)
     navigator = TaricNavigator(TaricConfig(), SimPerception(world, rng), SMALL.camera(), rng)
     result = run_episode(world, episode_in(world), navigator, np.random.default_rng(1), SMALL)
-    assert result.termination == "success" and result.success
+    assert result.termination == "success" and result.success and result.oracle_success
+    assert result.oracle_path_length_m <= result.path_length_m
     assert result.final_distance_m < 3.0
     assert result.path_length_m >= 188.0 - 3.0
     assert result.visible.mean() > 0.5  # the door is in the open
@@ -134,8 +136,8 @@ def result_digest(result) -> str:
 def _pinned_episode(world, render_rgb: bool):
     from taric.sim.robot import DriftConfig
 
-    config = dataclasses.replace(
-        SMALL, time_budget_s=260.0, perception_jitter_s=0.3, drift=DriftConfig.typical()
+    config = dataclasses.replace(  # the oracle stop, as pinned (TARIC's own stop: the tests below)
+        SMALL, time_budget_s=260.0, perception_jitter_s=0.3, drift=DriftConfig.typical(), stop_rule="oracle"
     )
     pinned = dataclasses.replace(  # the behaviour the figures were taken for (before stale views)
         TaricConfig(), cues=dataclasses.replace(TaricConfig().cues, stale_view_rad=None)
@@ -341,7 +343,7 @@ def test_env_passes_the_gymnasium_checker(world) -> None:
     *_, terminated, _, info = env.step(
         {"heading": np.array([0.0], np.float32), "speed": np.array([0.0], np.float32), "mode": 2}
     )
-    assert terminated and info["termination"] == "stop"
+    assert terminated and info["termination"] == "false-stop"
 
 
 def test_env_rejects_bad_input(world) -> None:
@@ -364,18 +366,21 @@ def test_env_rejects_bad_input(world) -> None:
 
 
 @pytest.mark.parametrize(
-    ("start", "heading", "mode", "termination"),
+    ("start", "heading", "mode", "rule", "termination"),
     [
-        ((200.0, 60.0, 0.0), 0.0, 0, "success"),  # east to the door
-        ((200.0, 40.0, -math.pi / 2), -math.pi / 2, 0, "takeover"),  # south into the lake
-        ((200.0, 60.0, 0.0), 1.0, 1, "stuck"),  # turning in place for the stall window
+        ((200.0, 60.0, 0.0), 0.0, 0, "oracle", "success"),  # east to the door
+        ((200.0, 60.0, 0.0), 0.0, 0, "self", "takeover"),  # past the door into its building
+        ((200.0, 40.0, -math.pi / 2), -math.pi / 2, 0, "self", "takeover"),  # south into the lake
+        ((200.0, 60.0, 0.0), 1.0, 1, "self", "stuck"),  # turning in place for the stall window
     ],
 )
-def test_env_and_episode_runner_end_at_the_same_tick(world, start, heading, mode, termination) -> None:
+def test_env_and_episode_runner_end_at_the_same_tick(world, start, heading, mode, rule, termination) -> None:
     """One stop rule (``StopRule``): the same commands end the same episode the same way at the same
-    time in ``run_episode`` and in the Gymnasium env. The runner's first guidance arrives with the
-    first perception result, 1 s after the start here: the env stands still for its first step."""
-    config = dataclasses.replace(SMALL, time_budget_s=400.0, perception_latency_s=1.0)
+    time in ``run_episode`` and in the Gymnasium env, under either ``stop_rule``; a source that
+    never stops drives on past the goal under "self", with the oracle reach recorded by both. The
+    runner's first guidance arrives with the first perception result, 1 s after the start here:
+    the env stands still for its first step."""
+    config = dataclasses.replace(SMALL, time_budget_s=400.0, perception_latency_s=1.0, stop_rule=rule)
     episode = episode_in(world, start=start)
     source = Scripted(heading_rad=heading, turn=mode == 1)
     result = run_episode(world, episode, source, np.random.default_rng(0), config)
@@ -393,3 +398,52 @@ def test_env_and_episode_runner_end_at_the_same_tick(world, start, heading, mode
     assert result.termination == termination
     assert info["termination"] == termination
     assert info["t_s"] == pytest.approx(result.duration_s, abs=1e-9)
+    assert result.oracle_success == info["oracle_reached"] == (start[1] == 60.0 and mode == 0)
+
+
+class StopsAt(Scripted):
+    """Drives east and stops once its pose is within ``radius_m`` of ``point`` (a method's own
+    judgement, here from the pose it is given)."""
+
+    def __init__(self, point, radius_m: float):
+        super().__init__(heading_rad=0.0)
+        self.point, self.radius_m = np.asarray(point, dtype=float), radius_m
+
+    def update(self, obs):
+        return self._guidance
+
+    def guide(self, world_from_base):
+        near = float(np.linalg.norm(world_from_base[:2, 3] - self.point)) < self.radius_m
+        return dataclasses.replace(self._guidance, stop=near)
+
+
+def test_a_method_that_stops_at_the_goal_succeeds_and_one_that_stops_short_does_not(world) -> None:
+    """Stop rule "self": the episode ends where the method stops; success needs the final distance
+    below 3 m with the goal visible, and the oracle reach is recorded on the same trajectory."""
+    episode = episode_in(world, start=(200.0, 60.0, 0.0))
+    goal = np.asarray(world.objects[episode.goal_index].position_m[:2])
+    at_goal = run_episode(world, episode, StopsAt(goal, 2.0), np.random.default_rng(0), SMALL)
+    assert at_goal.termination == "success" and at_goal.success and at_goal.oracle_success
+    assert at_goal.final_distance_m < 2.0 + 0.2  # stopped at the first guidance readout inside 2 m
+    assert at_goal.oracle_path_length_m < at_goal.path_length_m  # reached 3 m before stopping
+    assert at_goal.oracle_duration_s < at_goal.duration_s
+    short = run_episode(world, episode, StopsAt(goal, 20.0), np.random.default_rng(0), SMALL)
+    assert short.termination == "false-stop" and not short.success and not short.oracle_success
+    assert 18.0 < short.final_distance_m < 20.0 and short.oracle_path_length_m is None
+    assert short.steps[-1].distance_m == pytest.approx(short.final_distance_m)
+    # the oracle rule ends the same drive at the reach, as the oracle-stop SR counts it
+    oracle = run_episode(
+        world,
+        episode,
+        StopsAt(goal, 2.0),
+        np.random.default_rng(0),
+        dataclasses.replace(SMALL, stop_rule="oracle"),
+    )
+    assert oracle.termination == "success" and oracle.final_distance_m < 3.0
+    assert oracle.path_length_m == pytest.approx(at_goal.oracle_path_length_m)
+    assert oracle.duration_s == pytest.approx(at_goal.oracle_duration_s)
+
+
+def test_stop_rule_is_validated() -> None:
+    with pytest.raises(ValueError, match="stop_rule"):
+        EpisodeConfig(stop_rule="never")

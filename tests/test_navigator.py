@@ -401,3 +401,46 @@ def test_stale_view_filter_skips_turned_frames_never_twice_in_a_row() -> None:
     views.reset()
     assert views.command_yaw_rad is None
     assert not StaleViewFilter(None).skip(turned, visible=False, has_state=True)
+
+
+def test_taric_stops_at_a_goal_it_sees_up_close_and_not_far_from_it() -> None:
+    """Self-stop (``StopConfig``): a 3 m goal whose foot is on the ground 2 m ahead shows down to
+    tile row 6, whose centre ray meets the ground 1 * 320 / 150 = 2.13 m ahead: not yet within
+    2 m; read out 0.5 m further on (odometry carries the point), 1.63 m: stop. At 20 m the foot is
+    in row 4 (10.7 m): no stop, though the goal is as visible; nor for a goal that does not stand
+    above the horizon (a flat thing on the ground)."""
+    closer = make_obs(0.5, 0.0, 0.0).world_from_base
+    for distance_m, height_m, expected in ((2.0, 3.0, True), (20.0, 3.0, False), (2.0, 0.0, False)):
+        perception = ScriptedPerception(
+            goal_in_world=np.array([distance_m, 0.0, 0.0]), goal_visible=True, goal_height_m=height_m
+        )
+        navigator = navigator_for(perception)
+        guidance = navigator.step(make_obs(0.0, 0.0, 0.0))
+        assert guidance.visible and not guidance.stop, (distance_m, height_m)
+        assert navigator.guide(closer).stop is expected, (distance_m, height_m)
+    perception = ScriptedPerception(
+        goal_in_world=np.array([2.0, 0.0, 0.0]), goal_visible=True, goal_height_m=3.0
+    )
+    off = replace(TaricConfig(), stop=replace(TaricConfig().stop, enabled=False))
+    navigator = navigator_for(perception, off)
+    navigator.step(make_obs(0.0, 0.0, 0.0))
+    assert not navigator.guide(closer).stop
+
+
+def test_taric_reads_the_stop_range_from_a_memory_that_agrees_with_the_frame() -> None:
+    """With ``memory_gate_m`` the range comes from the memory's belief when it lies within the gate
+    of the frame's apparent goal point, else from the point; a belief alone never stops the robot.
+    By default the point alone counts."""
+    from taric.geometry import pose_from_xy_yaw
+
+    here = pose_from_xy_yaw(0.0, 0.0, 0.0)
+    point = np.array([2.0, 0.0])
+    default = navigator_for(ScriptedPerception())
+    assert default.arrived(point, np.array([4.0, 0.0, 1.0]), here)  # the point: 2.0 m <= 2.0 m
+    gated = replace(TaricConfig(), stop=replace(TaricConfig().stop, memory_gate_m=5.0))
+    navigator = navigator_for(ScriptedPerception(), gated)
+    assert navigator.arrived(point, None, here)  # no belief: the point
+    assert not navigator.arrived(point, np.array([4.0, 0.0, 1.0]), here)  # belief 4 m away, agrees
+    assert navigator.arrived(point, np.array([40.0, 0.0, 1.0]), here)  # belief disagrees: the point
+    assert not navigator.arrived(None, np.array([1.0, 0.0, 1.0]), here)  # no frame shows the foot
+    assert not navigator.arrived(np.array([3.0, 0.0]), None, here)

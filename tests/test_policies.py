@@ -12,11 +12,12 @@ from taric.cues import exploration_cue, image_box, tile_boxes
 from taric.navigator import PerceptionResult
 from taric.policies import METHODS, REFERENCES, Policy, make_policy
 from taric.policies.baselines import (
+    EzRealNativePolicy,
     EzRealStylePolicy,
     GenieStylePolicy,
     NaviLLMStylePolicy,
+    NoMaDNativePolicy,
     NoMaDStylePolicy,
-    StreamVLNStyleConfig,
     StreamVLNStylePolicy,
 )
 from taric.policies.reference import OracleRoutePolicy, TaricOracleExplorationPolicy
@@ -26,7 +27,15 @@ from taric.sim.perception import SimPerception
 from taric.sim.world import World
 
 INSTRUCTION = "Deliver the package to the red library entrance. Follow the path along the lawn."
-BASELINES = ("navillm-style", "streamvln-style", "ezreal-style", "genie-style", "nomad-style")
+BASELINES = (
+    "navillm-style",
+    "streamvln-style",
+    "ezreal-style",
+    "ezreal-native",
+    "genie-style",
+    "nomad-style",
+    "nomad-native",
+)
 F = 320.0  # focal length, px, of the 640 px, 90 deg test camera (cx = 320)
 EXPLORATION = np.array([0.2, 0.9, 0.3, 0.1])  # top-2 strips 1 and 2: region u in [160, 480]
 REGION_U0, FINE_W = 160.0, 320.0 / 12  # the 8x12 goal grid over that region
@@ -92,7 +101,7 @@ def policy(name: str, seed: int = 0, perception=None) -> Policy:
 # -- the registry ---------------------------------------------------------------------------------
 
 
-def test_methods_are_the_twelve_names_in_order() -> None:
+def test_methods_are_the_fourteen_names_in_order() -> None:
     expected = (
         "taric",
         "taric-paper",
@@ -113,8 +122,10 @@ def test_make_policy_builds_every_method_for_the_platform(platform: str, tau: fl
         "navillm-style": NaviLLMStylePolicy,
         "streamvln-style": StreamVLNStylePolicy,
         "ezreal-style": EzRealStylePolicy,
+        "ezreal-native": EzRealNativePolicy,
         "genie-style": GenieStylePolicy,
         "nomad-style": NoMaDStylePolicy,
+        "nomad-native": NoMaDNativePolicy,
         "oracle-route": OracleRoutePolicy,
         "taric-oracle-exploration": TaricOracleExplorationPolicy,
     }
@@ -247,7 +258,9 @@ def test_genie_style_keeps_a_feasible_bearing_and_vetoes_to_the_safest_sector() 
     assert g.mode == "goal" and g.heading_rad == pytest.approx(-0.2 + fine_rel(5))  # feasible: unchanged
     g = policy("genie-style").update(frame(sectors=SECTORS))
     assert g.bearing_rad == pytest.approx(EXPLORATION_REL)
-    assert math.degrees(g.heading_rad) == pytest.approx(-13.5)  # safest, not the closest (22.5)
+    # the nearest branch is sectors 0-2 (its right edge 18 deg is 4 deg from the bearing); its safest
+    # sector is 2 (the overall safest, 6, lies in the farther branch): test_baseline_mechanisms.py
+    assert math.degrees(g.heading_rad) == pytest.approx(22.5)
     # equally safe sectors: the one nearer straight ahead (4.5 deg left beats 31.5 deg left)
     tie = np.array([0.9, 0.9, 0.1, 0.1, 0.9, 0.1, 0.1, 0.1, 0.1, 0.1])
     assert math.degrees(policy("genie-style").update(frame(sectors=tie)).heading_rad) == pytest.approx(4.5)
@@ -257,50 +270,12 @@ def test_genie_style_keeps_a_feasible_bearing_and_vetoes_to_the_safest_sector() 
 def test_nothing_traversable_turns_in_place_by_a_field_of_view_towards_the_bearing(name: str) -> None:
     g = policy(name).update(frame(yaw=1.0, sectors=np.full(10, 0.2)))
     assert g.heading_rad is None and g.turn_in_place
-    # every bearing here is left of (navillm, streamvln, ezreal, genie: 14 deg) or straight ahead of
-    # (nomad's first heading; rel 0 counts as left) the camera: turn left by the 90 deg field of view
+    # every bearing here is left of (navillm, streamvln, ezreal-style, genie: 14 deg) or straight ahead
+    # of (ezreal-native, both nomads; rel 0 counts as left) the camera: turn left by the field of view
     assert g.turn_target_rad == pytest.approx(1.0 + math.pi / 2)
 
 
-# -- StreamVLN-style: decaying robot-centric history --------------------------------------------------
-
-
-def test_streamvln_style_history_is_robot_centric_and_decays() -> None:
-    p = policy("streamvln-style")
-    b1 = fine_rel(5)
-    g = p.update(frame(goal_tiles=[(3, 5)]))
-    assert g.mode == "goal" and g.heading_rad == pytest.approx(b1)  # h = u(b1)
-    # the robot turned 0.5 rad left; the goal is lost; the exploration bearing is 14.04 deg left of it
-    g = p.update(frame(yaw=0.5, stamp_s=1.0))
-    h = 0.8 * np.array([math.cos(b1), math.sin(b1)]) + 0.2 * np.array(
-        [math.cos(EXPLORATION_REL), math.sin(EXPLORATION_REL)]
-    )
-    expected = 0.5 + math.atan2(h[1], h[0])
-    assert g.mode == "memory" and g.bearing_rad == pytest.approx(expected)
-    assert g.heading_rad == pytest.approx(expected)
-    np.testing.assert_allclose(p.history_in_base, h)
-    # drift: the goal direction was b1 in the world; the history now places it 0.5 rad further left
-    assert g.bearing_rad > 0.5
-    # many cue-free frames: the goal fades, the readout tends to the exploration bearing
-    for i in range(40):
-        g = p.update(frame(yaw=0.5, stamp_s=2.0 + i))
-    assert g.bearing_rad == pytest.approx(0.5 + EXPLORATION_REL, abs=1e-4)
-
-
-def test_streamvln_style_decay_is_configurable_and_checked() -> None:
-    with pytest.raises(ValueError, match="history_decay"):
-        StreamVLNStyleConfig(history_decay=1.0)
-    p = StreamVLNStylePolicy(
-        "streamvln-style",
-        make_policy("taric", ScriptedPerception(), platform="go1", rng=np.random.default_rng(0)).config,
-        ScriptedPerception(),
-        np.random.default_rng(0),
-        StreamVLNStyleConfig(history_decay=0.0),  # no history: frame-wise
-    )
-    p.reset(INSTRUCTION)
-    p.perceive(make_obs(0.0, 0.0, 0.0))
-    p.update(frame(goal_tiles=[(3, 5)]))
-    assert p.update(frame(stamp_s=1.0)).bearing_rad == pytest.approx(EXPLORATION_REL)
+# -- StreamVLN-style, EzReal-native, NoMaD-native and GeNIE-style's branches: test_baseline_mechanisms.py
 
 
 # -- EzReal-style: keyframe heading memory ----------------------------------------------------------

@@ -29,8 +29,12 @@ from taric.sim.scenes import GENERATOR_VERSION
 from taric.sim.world import Terrain
 
 
-def record(method, seed, episode, *, success, spl=0.0, cue_free=False, survival=0.0, scene="wild"):
-    return {
+def record(
+    method, seed, episode, *, success, spl=0.0, cue_free=False, survival=0.0, scene="wild", oracle=None
+):
+    """A result line; ``oracle`` given: a self-stop run's line with its oracle-stop success (an
+    oracle-stop SPL of 0.5 where it is one), else a line of a run before self-stop."""
+    line = {
         "method": method,
         "scene": scene,
         "seed": seed,
@@ -40,12 +44,15 @@ def record(method, seed, episode, *, success, spl=0.0, cue_free=False, survival=
         "ended_cue_free": cue_free,
         "survival_m": survival,
     }
+    if oracle is not None:
+        line.update(stop_rule="self", oracle_success=oracle, oracle_spl=max(spl, 0.5) if oracle else 0.0)
+    return line
 
 
 RECORDS = [
     # seed 0: 1 success of 2, the failure ended cue-free after 30 m of survival
-    record("taric", 0, 0, success=True, spl=0.8),
-    record("taric", 0, 1, success=False, cue_free=True, survival=30.0),
+    record("taric", 0, 0, success=True, spl=0.8, oracle=True),
+    record("taric", 0, 1, success=False, cue_free=True, survival=30.0, oracle=True),  # passed the goal
     # seed 1: 0 of 2, failures survived 60 m (cue-free end) and 5 m (cue-available end)
     record("taric", 1, 0, success=False, cue_free=True, survival=60.0),
     record("taric", 1, 1, success=False, cue_free=False, survival=5.0),
@@ -62,6 +69,9 @@ def test_aggregate_by_hand():
     # SR per seed 0.5, 0.0 -> mean 0.25, sample std sqrt(0.125)
     assert taric["sr"] == pytest.approx((0.25, math.sqrt(0.125)))
     assert taric["spl"] == pytest.approx((0.2, math.sqrt(0.08)))  # 0.4, 0.0
+    # oracle stop: seed 0 reached both goals, seed 1 none (a line without the field: its success)
+    assert taric["sr_oracle"] == pytest.approx((0.5, math.sqrt(0.5)))
+    assert taric["spl_oracle"] == pytest.approx((0.325, math.sqrt(2 * 0.325**2)))  # (0.8 + 0.5) / 2, 0
     assert taric["fail_at_cf"] == pytest.approx((0.75, math.sqrt(0.125)))  # 1.0, 0.5
     assert taric["cfsr@10"] == pytest.approx((0.75, math.sqrt(0.125)))  # 1.0, 0.5
     assert taric["cfsr@25"] == pytest.approx((0.75, math.sqrt(0.125)))  # 1.0 (30 m), 0.5 (60 m)
@@ -107,14 +117,16 @@ def test_tables_follow_the_paper_layout():
     summary = aggregate(records)
     markdown, latex = main_table(summary, ["wild"])
     rows = [line for line in markdown.splitlines() if line.startswith("| ") and "---" not in line]
-    assert rows[0].startswith("| Method | wild SR ↑ | wild SPL ↑ | wild Fail@CF ↓ | wild CFSR@10 ↑")
+    assert rows[0].startswith(
+        "| Method | wild SR ↑ | wild SR (oracle stop) ↑ | wild SPL ↑ | wild Fail@CF ↓ | wild CFSR@10 ↑"
+    )
     assert [r.split(" | ")[0] for r in rows[1:]] == ["| nomad-style", "| TARIC (ours)"]  # ablation apart
-    assert "| TARIC (ours) | 25.0 ± 35.4 | 0.20 ± 0.28 | 75.0 ± 35.4 |" in markdown
+    assert "| TARIC (ours) | 25.0 ± 35.4 | 50.0 ± 70.7 | 0.20 ± 0.28 | 75.0 ± 35.4 |" in markdown
     assert "not the paper's numbers" in markdown
-    assert r"\multicolumn{6}{c}{Wild}" in latex and r"25.0$\pm$35.4" in latex and r"\toprule" in latex
+    assert r"\multicolumn{7}{c}{Wild}" in latex and r"25.0$\pm$35.4" in latex and r"\toprule" in latex
     ablation, _ = ablation_table(summary, ["wild"])
-    assert "| w/o 3D Cue Memory | 0.0 | 0.00 | 100.0 | 0.0 |" in ablation
-    assert "| Full system | 25.0 ± 35.4 | 0.20 ± 0.28 | 75.0 ± 35.4 | 25.0 ± 35.4 |" in ablation
+    assert "| w/o 3D Cue Memory | 0.0 | 0.0 | 0.00 | 100.0 | 0.0 |" in ablation
+    assert "| Full system | 25.0 ± 35.4 | 50.0 ± 70.7 | 0.20 ± 0.28 | 75.0 ± 35.4 | 25.0 ± 35.4 |" in ablation
     assert "w/o Cue Extraction" not in ablation  # not run
     assert "mean ± std over 1/2 seeds of 2 episodes" in markdown  # nomad-style has one seed
     one_seed, _ = main_table(aggregate([r for r in records if r["seed"] == 0]), ["wild"])
@@ -136,7 +148,7 @@ def test_references_come_last_labelled_as_references():
         "| Oracle route (reference)",
         "| TARIC + oracle exploration (reference)",
     ]
-    assert "| Oracle route (reference) | 100.0 | 0.90 |" in markdown
+    assert "| Oracle route (reference) | 100.0 | 100.0 | 0.90 |" in markdown
     assert "References (listed last) use the ground truth" in markdown
     body = latex.splitlines()
     rule = body.index(r"\midrule", body.index(r"\midrule") + 1)  # the references' own rule
@@ -198,7 +210,9 @@ def test_diagnostics_by_hand():
     unknown_end = dict(records[2], final_distance_m=None)  # a non-finite distance is written as null
     assert diagnostics([unknown_end], starts)[("wild", "taric")]["timeout"] == 1.0
     table = diagnostics_table(rows, ["wild"])
-    assert "| wild | TARIC (ours) | 3 | 33 % | 0 % | 33 % | 33 % | +0.50 | 230 | 25 |" in table
+    assert "| wild | TARIC (ours) | 3 | 33 % | 0 % | 0 % | 33 % | 33 % | +0.50 | 230 | 25 |" in table
+    stopped_short = diagnostics([unit("genie-style", 0, 0, "false-stop", 40.0, 2, 2)], starts)
+    assert stopped_short[("wild", "genie-style")]["false-stop"] == 1.0
     assert "Our simulator, not the paper's numbers." in table
 
 

@@ -796,3 +796,12 @@ def test_launch_file_command_line():
     if importlib.util.find_spec("launch") is None:
         with pytest.raises(ImportError):
             launch.generate_launch_description()
+
+
+def test_a_stop_holds_the_robot_where_it_is():
+    """``Guidance.stop`` (the method has arrived) gives a "hold" goal at the current pose, whatever
+    heading the guidance still carries."""
+    base = pose_from_xy_yaw(3.0, 4.0, 0.7)
+    goal = cv.lookahead_goal(guidance(heading_rad=0.2, stop=True), base, 2.0)
+    assert goal.kind == "hold"
+    np.testing.assert_allclose(goal.world_from_goal[:3, 3], base[:3, 3])

@@ -17,6 +17,7 @@ __all__ = [
     "PLATFORM_TAU_TRAV",
     "CueConfig",
     "MemoryConfig",
+    "StopConfig",
     "TaricConfig",
     "TraversabilityConfig",
 ]
@@ -281,6 +282,57 @@ class MemoryConfig:
         return cls(**{**PAPER_MEMORY, **overrides})  # type: ignore[arg-type]
 
 
+@dataclass(frozen=True, kw_only=True)
+class StopConfig:
+    """When a method judges that it has arrived (self-stop; ``taric.reading.apparent_goal_point``).
+
+    The paper's success is a final distance below 3 m with the goal visible, so a method must stop
+    there itself. What every method has for it is the goal's *apparent position*: the lowest row
+    of fine goal tiles that show the goal is where the goal meets the ground, and that row's ray
+    meets the ground plane under the robot at a range the camera's height fixes (a monocular
+    ground-contact range). The frame's goal point is carried to the current pose by odometry, so
+    the stop does not wait for the next frame: the robot stops when that point is within
+    ``range_m``.
+    """
+
+    enabled: bool = True
+    """False: the method never stops itself (an episode then ends by takeover, stuck or timeout)."""
+    range_m: float = 2.0
+    """Stop when the goal's estimated ground point is within this of the robot. Project decision:
+    the success radius (3 m) is to the goal's centre, while the foot a camera sees is the goal's
+    near face, about half the goal's size closer (the scenes' goals are 1.5-3.5 m wide: 0.75-1.75
+    m), so 3 m less 1 m. The estimate is quantised by the 8 fine-tile rows of a 480 px image (a
+    row's centre at 2.8 m, 1.7 m and 1.2 m for a camera 0.8 m high with a 320 px focal length;
+    the bottom row never counts, ``apparent_goal_point``), and is carried to the current pose by
+    odometry, so a goal seen at the 2.8 m row stops the robot once it has come 0.8 m closer."""
+    tile_score: float = 0.5
+    """A fine goal tile with at least this raw score shows the goal (the level at which a tile
+    holds a few goal pixels in the simulator's perception, as ``NoMaDStyleConfig.near_tile_score``)."""
+    memory_gate_m: float | None = None
+    """TARIC's stop (``TaricNavigator.arrived``): with a value, the memory's belief gives the range
+    when its mean lies within this of the frame's apparent goal point (the two agree that this is
+    the goal), otherwise the apparent point does; a belief alone never stops the robot. None
+    (the default): the apparent point, as for every method. Project decision, measured on the
+    project's Wild episodes 0-9 of seed 0 (TARIC with the oracle exploration bearing, so that
+    most units come near their goal): with 5 m, the belief agreed with the frame at every stop
+    but lay 4-5 m off the goal near it (the triangulated belief is coarser than one close frame's
+    ground contact), and turned a stop 0.9 m from the goal's point into one 6.8 m from the goal."""
+
+    def __post_init__(self) -> None:
+        _require(isinstance(self.enabled, bool), f"enabled must be a bool, actual value: {self.enabled!r}")
+        _require(
+            math.isfinite(self.range_m) and self.range_m > 0.0,
+            f"range_m must be finite and > 0, actual value: {self.range_m}",
+        )
+        _require(
+            0.0 < self.tile_score <= 1.0, f"tile_score must be in (0, 1], actual value: {self.tile_score}"
+        )
+        _require(
+            self.memory_gate_m is None or (math.isfinite(self.memory_gate_m) and self.memory_gate_m >= 0.0),
+            f"memory_gate_m must be finite and >= 0 or None, actual value: {self.memory_gate_m}",
+        )
+
+
 class _PaperMemoryFields(TypedDict):
     """The types of ``PAPER_MEMORY``'s entries, so that ``replace(memory, **PAPER_MEMORY)`` type-checks."""
 
@@ -306,12 +358,14 @@ class TaricConfig:
     cues: CueConfig = field(default_factory=CueConfig)
     traversability: TraversabilityConfig = field(default_factory=TraversabilityConfig)
     memory: MemoryConfig = field(default_factory=MemoryConfig)
+    stop: StopConfig = field(default_factory=StopConfig)
+    """Self-stop, shared by every method (``StopConfig``)."""
 
     @classmethod
     def for_platform(cls, platform: str, **overrides: object) -> TaricConfig:
         """The paper's preset for ``"scout_mini"`` (tau_trav 0.7) or ``"go1"`` (tau_trav 0.5).
 
-        ``overrides`` replace top-level fields (``cues=``, ``traversability=``, ``memory=``); a
+        ``overrides`` replace top-level fields (``cues=``, ``traversability=``, ``memory=``, ``stop=``); a
         given ``traversability`` keeps its own fields except tau_trav, which the platform sets.
         """
         if platform not in PLATFORM_TAU_TRAV:

@@ -29,6 +29,7 @@ __all__ = [
     "PYRAMID_GRIDS",
     "ExplorationCue",
     "GoalCue",
+    "apparent_goal_point",
     "box_centers",
     "covering_box",
     "exploration_cue",
@@ -102,6 +103,78 @@ def pixel_bearing(camera: PinholeCamera, world_from_cam: NDArray[np.float64], pi
     if np.hypot(ray_in_world[0], ray_in_world[1]) < 1e-9:
         return camera_yaw(world_from_cam)
     return float(np.arctan2(ray_in_world[1], ray_in_world[0]))
+
+
+def apparent_goal_point(
+    fine_scores: ArrayLike,
+    region: ArrayLike,
+    camera: PinholeCamera,
+    world_from_cam: NDArray[np.float64],
+    ground_z_m: float,
+    tile_score: float,
+) -> NDArray[np.float64] | None:
+    """The goal's apparent ground point (x, y) in the frame's world from its fine goal tiles.
+
+    A goal is an object standing on the ground and taller than the camera (the scenes' goals are
+    2-4 m tall or parts of larger structures; the camera is at 0.8 m), so in the 8x12 fine grid
+    over ``region`` it shows as a column of tiles scoring at least ``tile_score`` that runs from
+    its foot, below the horizon and above the bottom row (unlit tiles under the foot: the ground in
+    front of it is seen), up past the horizon. The run may skip single unlit tiles (a model's tile
+    scores are noisy). The foot is the lowest of the qualifying columns' feet; the ray through that
+    tile row's centre and the mean column of the row's qualifying tiles is intersected with the
+    level ground plane z = ``ground_z_m`` (the ground under the robot: its base pose's height).
+
+    None when no column qualifies: nothing lit; a run that stays below the horizon (a patch of
+    ground or a low thing that shares a word with the goal, not a standing object); a run down to
+    the bottom row (ground lit under the robot, or a goal so close that its foot is out of view:
+    an earlier frame has seen it); or a foot at or above the horizon (the goal is far). The range is
+    quantised by the tile rows and assumes level ground between the robot and the goal;
+    ``taric.config.StopConfig`` says how the stop uses it.
+    """
+    rows, cols = PYRAMID_GRIDS[-1]
+    scores = np.asarray(fine_scores, dtype=np.float64).reshape(rows, cols)
+    lit = scores >= tile_score
+    if not lit.any():
+        return None
+    boxes = tile_boxes(region, rows, cols).reshape(rows, cols, 4)
+    rotation, origin = world_from_cam[:3, :3], world_from_cam[:3, 3]
+    drop = float(origin[2]) - float(ground_z_m)
+    if not drop > 0.0:
+        return None
+    best_row, foot_cols = -1, []
+    for col in range(cols):
+        column = np.flatnonzero(lit[:, col])
+        if column.size == 0:
+            continue
+        foot = int(column[-1])
+        if foot == rows - 1:
+            continue  # lit down to the bottom row: no foot seen on the ground
+        top = foot  # up the run from the foot, across single unlit tiles
+        while top >= 2 and (lit[top - 1, col] or lit[top - 2, col]):
+            top -= 1 if lit[top - 1, col] else 2
+        if top == 1 and lit[0, col]:
+            top = 0
+        u = 0.5 * (boxes[0, col, 0] + boxes[0, col, 2])
+        if _ray_z(camera, rotation, u, float(boxes[top, col, 1])) <= 1e-12:
+            continue  # the run stays below the horizon: not a standing object
+        if foot > best_row:
+            best_row, foot_cols = foot, [col]
+        elif foot == best_row:
+            foot_cols.append(col)
+    if best_row < 0:
+        return None
+    chosen = boxes[best_row, foot_cols]
+    pixel = np.array([0.5 * (chosen[:, 0] + chosen[:, 2]).mean(), 0.5 * (chosen[0, 1] + chosen[0, 3])])
+    ray = rotation @ camera.pixel_to_ray(pixel)
+    if not ray[2] < -1e-9:
+        return None  # the foot at or above the horizon
+    t = drop / -float(ray[2])
+    return np.array([origin[0] + t * ray[0], origin[1] + t * ray[1]])
+
+
+def _ray_z(camera: PinholeCamera, rotation: NDArray[np.float64], u: float, v: float) -> float:
+    """The world z component of the ray through pixel (u, v) (>= 0: at or above the horizon)."""
+    return float((rotation @ camera.pixel_to_ray(np.array([u, v])))[2])
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

@@ -43,6 +43,7 @@ Measured results and the history of these decisions: docs/decisions.md, section 
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass, field
 from functools import partial
@@ -56,7 +57,14 @@ from taric.cues import image_box, tile_boxes
 from taric.geometry import PinholeCamera, camera_yaw, check_pose, relative_to_camera, wrap_angle
 from taric.memory import CueMemory, ParticleCueMemory, cone_half_angle_rad
 from taric.memory2d import RobotCentricMemory
-from taric.reading import PerceptionResult, grounded_guidance, parse_phrases, perceive_frame, read_cues
+from taric.reading import (
+    PerceptionResult,
+    grounded_guidance,
+    parse_phrases,
+    perceive_frame,
+    read_cues,
+    stop_range_m,
+)
 from taric.traversability import DetourGrounding, TraversabilityProfile, ground_bearing, sector_centers_rad
 from taric.types import Guidance, Mode, Observation, Phrases
 
@@ -145,6 +153,7 @@ class _CueState:
     fallback_bearing_rad: float
     focus_px: NDArray[np.float64] | None
     perception_ok: bool
+    goal_point_xy: NDArray[np.float64] | None = None
 
 
 class TaricNavigator:
@@ -228,7 +237,7 @@ class TaricNavigator:
         self.stats.failures.update(result.failures)
         world_from_cam = obs.world_from_cam
 
-        frame = read_cues(result, self.camera, cues)
+        frame = read_cues(result, self.camera, cues, self.config.stop)
         visible = frame.visible
         if frame.goal_scored and not visible:
             # negative evidence: the model looked where the belief is and saw no goal
@@ -255,6 +264,7 @@ class TaricNavigator:
             fallback_bearing_rad=frame.exploration_bearing_rad,
             focus_px=frame.focus_px,
             perception_ok=frame.perception_ok,
+            goal_point_xy=frame.goal_point_xy,
         )
         guidance = self.guide(obs.world_from_base)
         self.stats.modes[guidance.mode] += 1
@@ -298,6 +308,7 @@ class TaricNavigator:
                 bearing, traversable, None, state.world_from_cam, may_end_detour=False
             )
         self._stale_views.commanded(heading, turn, target)
+        memory_mean = self.memory.mean  # a copy, or None
         return grounded_guidance(
             state,
             mode,
@@ -305,10 +316,32 @@ class TaricNavigator:
             (heading, turn, target),
             self.profile,
             traversable,
-            memory_mean=self.memory.mean,  # a copy, or None
+            memory_mean=memory_mean,
             memory_uncertainty=self.memory.uncertainty,
             cone_half_angle_rad=cone,
+            stop=self.arrived(state.goal_point_xy, memory_mean, base),
         )
+
+    def arrived(
+        self,
+        goal_point_xy: NDArray[np.float64] | None,
+        memory_mean: NDArray[np.float64] | None,
+        world_from_base: NDArray[np.float64],
+    ) -> bool:
+        """TARIC's self-stop (``taric.config.StopConfig``): the latest frame's apparent goal point
+        (``taric.cues.apparent_goal_point``) lies within ``range_m`` of the current pose. With a
+        ``memory_gate_m`` the range is read from the memory's belief where the belief agrees with
+        that point (off by default: measured worse, see ``StopConfig.memory_gate_m``). A belief
+        alone never stops the robot: near a distractor it may be close while no frame shows the
+        goal's foot."""
+        stop = self.config.stop
+        if not stop.enabled or goal_point_xy is None:
+            return False
+        point = goal_point_xy
+        gate = stop.memory_gate_m
+        if gate is not None and memory_mean is not None and math.dist(memory_mean[:2], goal_point_xy) <= gate:
+            point = memory_mean[:2]
+        return stop_range_m(point, world_from_base) <= stop.range_m
 
     def _memory_bearing(self, world_from_base: NDArray[np.float64]) -> float | None:
         if not self.memory.initialized:

@@ -21,14 +21,15 @@ Three plain functions of the core, used by ``TaricNavigator`` and by every polic
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from taric.config import CueConfig, TaricConfig
-from taric.cues import exploration_cue, goal_cue, image_box, pixel_bearing
+from taric.config import CueConfig, StopConfig, TaricConfig
+from taric.cues import apparent_goal_point, exploration_cue, goal_cue, image_box, pixel_bearing
 from taric.geometry import PinholeCamera, camera_yaw
 from taric.perception.base import Perception
 from taric.traversability import TraversabilityProfile
@@ -41,6 +42,7 @@ __all__ = [
     "parse_phrases",
     "perceive_frame",
     "read_cues",
+    "stop_range_m",
 ]
 
 
@@ -172,6 +174,9 @@ class FrameCues:
     fine_scores: NDArray[np.float64] | None
     """Raw 8x12 goal tile scores (96,), None when the goal call failed."""
     perception_ok: bool
+    goal_point_xy: NDArray[np.float64] | None = None
+    """The goal's apparent ground point (x, y, odometry frame; ``taric.cues.apparent_goal_point``)
+    when a fine tile shows the goal and its foot lies below the horizon: the stop's range cue."""
 
     @property
     def cue_bearing_rad(self) -> float:
@@ -179,8 +184,11 @@ class FrameCues:
         return self.goal_bearing_rad if self.goal_bearing_rad is not None else self.exploration_bearing_rad
 
 
-def read_cues(result: PerceptionResult, camera: PinholeCamera, cues: CueConfig) -> FrameCues:
-    """The cues of one perception result (module docstring); pure."""
+def read_cues(
+    result: PerceptionResult, camera: PinholeCamera, cues: CueConfig, stop: StopConfig | None = None
+) -> FrameCues:
+    """The cues of one perception result (module docstring); pure. ``stop`` (default
+    ``StopConfig()``) sets the tile score of the apparent goal point."""
     obs = result.obs
     world_from_cam = obs.world_from_cam
     goal = None
@@ -208,6 +216,25 @@ def read_cues(result: PerceptionResult, camera: PinholeCamera, cues: CueConfig) 
         focus_px=focus,
         fine_scores=None if result.pyramid_scores is None else np.asarray(result.pyramid_scores[2]),
         perception_ok=not result.failures,
+        goal_point_xy=None
+        if result.pyramid_scores is None
+        else apparent_goal_point(
+            result.pyramid_scores[2],
+            result.region,
+            camera,
+            world_from_cam,
+            float(obs.world_from_base[2, 3]),
+            (stop or StopConfig()).tile_score,
+        ),
+    )
+
+
+def stop_range_m(point_xy: NDArray[np.float64] | None, world_from_base: NDArray[np.float64]) -> float:
+    """Horizontal distance from the robot's base pose to a goal point (inf without a point)."""
+    if point_xy is None:
+        return math.inf
+    return math.hypot(
+        float(point_xy[0]) - float(world_from_base[0, 3]), float(point_xy[1]) - float(world_from_base[1, 3])
     )
 
 
@@ -235,10 +262,12 @@ def grounded_guidance(
     memory_mean: NDArray[np.float64] | None = None,
     memory_uncertainty: float | None = None,
     cone_half_angle_rad: float | None = None,
+    stop: bool = False,
 ) -> Guidance:
     """The ``Guidance`` of one step: the cues' stamp, gate, focus pixel and perception status, the
     ``mode`` and ``bearing_rad`` that drove it, ``grounded`` = (executable heading or None, turn in
-    place, turn target) as the method's grounding returned it, the sector profile's mean and std
+    place, turn target) as the method's grounding returned it, ``stop`` the method's self-stop,
+    the sector profile's mean and std
     with its ``traversable`` mask, and the memory readout of a method that keeps one."""
     heading, turn, target = grounded
     return Guidance(
@@ -257,4 +286,5 @@ def grounded_guidance(
         sector_mean=profile.mean,
         sector_std=profile.std,
         perception_ok=cues.perception_ok,
+        stop=stop,
     )

@@ -107,6 +107,7 @@ CSV_COLUMNS: tuple[str, ...] = (
     "traversable_sectors",
     "perception_stamp_s",
     "perception_ok",
+    "stop",
 )
 
 
@@ -281,6 +282,7 @@ def _row(stamp_s: float, world_from_base: NDArray[np.float64], guidance: Guidanc
         "traversable_sectors": int(np.count_nonzero(guidance.traversable)),
         "perception_stamp_s": f"{guidance.stamp_s:.6f}",
         "perception_ok": _cell(guidance.perception_ok),
+        "stop": _cell(guidance.stop),
     }
 
 

@@ -117,6 +117,9 @@ class Guidance:
     """sigma_i of the traversability profile."""
     perception_ok: bool = True
     """False when a perception call failed or returned malformed scores this step."""
+    stop: bool = False
+    """The method judges that it has arrived (self-stop): the controller halts the robot, and a
+    simulated episode ends here (``taric.sim.episode``, stop rule "self")."""
 
 
 def check_scores(scores: object, n_expected: int, name: str = "scores") -> NDArray[np.float64]:

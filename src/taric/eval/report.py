@@ -3,7 +3,7 @@
 Writes into ``DIR/report`` (or ``out_dir``):
 
 * ``table_main.md`` / ``.tex``: laid out like the paper's Table I, one row per method (ablations
-  apart), per scene SR, SPL, Fail@CF and CFSR@10/25/50 as mean +- std over seeds;
+  apart), per scene SR, SR (oracle stop), SPL, Fail@CF and CFSR@10/25/50 as mean +- std over seeds;
 * ``table_ablation.md`` / ``.tex``: the ablation table (w/o Cue Extraction, w/o 3D Cue Memory,
   w/o Trav. Grounding, Full system; SR, SPL, Fail@CF, CFSR@50), per scene;
 * ``table_task.md``: per scene and platform, the episodes reported, how many start cue-available
@@ -24,10 +24,15 @@ Writes into ``DIR/report`` (or ``out_dir``):
 
 Decisions (the paper does not state them):
 
-* Per (method, scene, seed): SR = share of successes; SPL = mean per-episode SPL; Fail@CF and
-  CFSR@D over that seed's failed episodes (``taric.eval.metrics``). Then mean +- sample std over
-  seeds (``metrics.mean_std``); a seed without failures leaves Fail@CF and CFSR out of that mean.
-  SR, Fail@CF and CFSR are printed in percent with one decimal, SPL unitless with two, as the paper.
+* Per (method, scene, seed): SR = share of successes, the paper's success (the method stopped
+  within 3 m of the goal and sees it, ``taric.sim.episode``); SR (oracle stop) = share of units
+  that came within 3 m of the goal with it visible at some moment, what an oracle stop would have
+  made a success (a run from before self-stop has only that: its SR is its oracle-stop SR);
+  SPL = mean per-episode SPL (and the oracle stop's, in ``summary.json``); Fail@CF and CFSR@D
+  over that seed's failed episodes (``taric.eval.metrics``; failed by the paper's success). Then
+  mean +- sample std over seeds (``metrics.mean_std``); a seed without failures leaves Fail@CF
+  and CFSR out of that mean. SR, Fail@CF and CFSR are printed in percent with one decimal, SPL
+  unitless with two, as the paper.
 * Only seeds with every episode of the work list done are aggregated: a half-finished run reports
   what is complete, and says how many units are missing.
 * Trajectories are read from the run folder when it saved them, otherwise re-simulated
@@ -57,6 +62,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from taric.eval import metrics
+from taric.eval.results import oracle_spl, oracle_success, stop_rule
 from taric.eval.runner import (
     BenchmarkConfig,
     config_from_run,
@@ -91,17 +97,20 @@ __all__ = [
     "write_report",
 ]
 
-MAIN_METRICS = ("sr", "spl", "fail_at_cf", "cfsr@10", "cfsr@25", "cfsr@50")
-"""Columns of Table I per scene."""
+MAIN_METRICS = ("sr", "sr_oracle", "spl", "fail_at_cf", "cfsr@10", "cfsr@25", "cfsr@50")
+"""Columns of Table I per scene: SR is the paper's (the method stops within 3 m of the visible goal),
+``sr_oracle`` the oracle-stop SR of the same trajectories (it came within 3 m of the visible goal)."""
 _HEADERS = {
     "sr": "SR ↑",
+    "sr_oracle": "SR (oracle stop) ↑",
+    "spl_oracle": "SPL (oracle stop) ↑",
     "spl": "SPL ↑",
     "fail_at_cf": "Fail@CF ↓",
     "cfsr@10": "CFSR@10 ↑",
     "cfsr@25": "CFSR@25 ↑",
     "cfsr@50": "CFSR@50 ↑",
 }
-_PERCENT = {"sr", "fail_at_cf", "cfsr@10", "cfsr@25", "cfsr@50"}
+_PERCENT = {"sr", "sr_oracle", "fail_at_cf", "cfsr@10", "cfsr@25", "cfsr@50"}
 ABLATIONS = (
     ("taric-no-cue-extraction", "w/o Cue Extraction"),
     ("taric-2d-memory", "w/o 3D Cue Memory"),
@@ -109,7 +118,7 @@ ABLATIONS = (
     ("taric", "Full system"),
 )
 """Rows of the ablation table: (method, the paper's row name)."""
-_ABLATION_METRICS = ("sr", "spl", "fail_at_cf", "cfsr@50")
+_ABLATION_METRICS = ("sr", "sr_oracle", "spl", "fail_at_cf", "cfsr@50")
 _ABLATED = {name for name, _ in ABLATIONS[:-1]}
 _CAPTION = "Our simulator, not the paper's numbers."
 
@@ -122,7 +131,9 @@ def _seed_metrics(records: Sequence[dict], distances_m: Iterable[float]) -> dict
     failed = [r for r in records if not r["success"]]
     out = {
         "sr": float(np.mean([bool(r["success"]) for r in records])),
+        "sr_oracle": float(np.mean([oracle_success(r) for r in records])),
         "spl": float(np.mean([float(r["spl"]) for r in records])),
+        "spl_oracle": float(np.mean([oracle_spl(r) for r in records])),
         "fail_at_cf": metrics.fail_at_cf(np.array([bool(r["ended_cue_free"]) for r in failed], dtype=bool)),
     }
     survival = np.array([float(r["survival_m"]) for r in failed], dtype=np.float64)
@@ -137,7 +148,8 @@ def aggregate(
     n_episodes: int | None = None,
     distances_m: Sequence[float] = metrics.CFSR_DISTANCES_M,
 ) -> dict[tuple[str, str], dict]:
-    """``{(scene, method): {metric: (mean, std), "seeds": n, "episodes": n, "missing": n}}``.
+    """``{(scene, method): {metric: (mean, std), "seeds": n, "episodes": n, "missing": n,
+    "stop_rule": the records' stop rules joined by "/"}}``.
 
     ``n_episodes``: episodes a seed must have to count (None: whatever it has); a seed with fewer
     is left out and its missing units are counted.
@@ -148,7 +160,9 @@ def aggregate(
     per_seed: dict[tuple[str, str], list[dict]] = defaultdict(list)
     missing: dict[tuple[str, str], int] = defaultdict(int)
     sizes: dict[tuple[str, str], int] = {}
+    rules: dict[tuple[str, str], set[str]] = defaultdict(set)
     for (scene, method, _seed), group in sorted(groups.items()):
+        rules[(scene, method)].update(stop_rule(r) for r in group)
         if n_episodes is not None and len(group) < n_episodes:
             missing[(scene, method)] += n_episodes - len(group)
             continue
@@ -157,7 +171,12 @@ def aggregate(
     out: dict[tuple[str, str], dict] = {}
     for key in sorted(set(per_seed) | set(missing)):
         seeds = per_seed.get(key, [])
-        row: dict = {"seeds": len(seeds), "episodes": sizes.get(key, 0), "missing": missing.get(key, 0)}
+        row: dict = {
+            "seeds": len(seeds),
+            "episodes": sizes.get(key, 0),
+            "missing": missing.get(key, 0),
+            "stop_rule": "/".join(sorted(rules[key])),
+        }
         names = seeds[0].keys() if seeds else ()
         for name in names:
             row[name] = metrics.mean_std([s[name] for s in seeds])
@@ -263,9 +282,10 @@ def _table(summary, scenes, rows, columns, first) -> tuple[str, str]:
     seeds = sorted({summary[k]["seeds"] for k in summary if k[0] in scenes})
     episodes = sorted({summary[k]["episodes"] for k in summary if k[0] in scenes})
     spread = "one seed (no std)" if seeds == [1] else f"mean ± std over {'/'.join(map(str, seeds))} seeds"
+    stops = {summary[k].get("stop_rule", "oracle") for k in summary if k[0] in scenes}
     note = (
         f"\n{spread} of {'/'.join(map(str, episodes))} episodes "
-        f"per scene; SR, Fail@CF, CFSR in %, SPL unitless. {_CAPTION}"
+        f"per scene; SR, Fail@CF, CFSR in %, SPL unitless. {_stop_note(stops)} {_CAPTION}"
         + (f" {_REFERENCE_NOTE}" if references else "")
         + "\n"
     )
@@ -292,6 +312,21 @@ def _table(summary, scenes, rows, columns, first) -> tuple[str, str]:
     return markdown, latex
 
 
+def _stop_note(rules: set[str]) -> str:
+    """What the SR column counts, by the stop rules of the records (``taric.sim.episode``)."""
+    if rules <= {"self"}:
+        return (
+            "SR: the method stopped itself within 3 m of the goal, seeing it; SR (oracle stop): the "
+            "same trajectories stopped the first time they came within 3 m of the visible goal."
+        )
+    if rules <= {"oracle"}:
+        return (
+            "Run under the oracle stop (an oracle ended each episode the first time the robot came "
+            "within 3 m of the visible goal): SR is the oracle-stop SR."
+        )
+    return "Stop rules differ between rows (self-stop and oracle stop): compare the SR (oracle stop) column."
+
+
 def _latex_header(column: str) -> str:
     return _HEADERS[column].replace("↑", r"$\uparrow$").replace("↓", r"$\downarrow$")
 
@@ -302,7 +337,7 @@ def _latex(text: str) -> str:
 
 # -- diagnostics ----------------------------------------------------------------------------------
 
-TERMINATIONS = ("success", "takeover", "stuck", "timeout")
+TERMINATIONS = ("success", "false-stop", "takeover", "stuck", "timeout")
 
 
 def net_progress(start_distance_m: float, final_distance_m: float) -> float:
@@ -345,9 +380,9 @@ def diagnostics(records: Iterable[dict], start_distance_m: Mapping[tuple[str, st
 def diagnostics_table(rows: Mapping[tuple[str, str], dict], scenes: Sequence[str]) -> str:
     """Markdown of ``diagnostics``: one row per (scene, method)."""
     lines = [
-        "| Scene | Method | units | success | takeover | stuck | timeout | median net progress "
+        "| Scene | Method | units | success | false stop | takeover | stuck | timeout | median net progress "
         "| goal-mode steps | goal-visible steps |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for scene in scenes:
         for method in _order(m for (s, m) in rows if s == scene):

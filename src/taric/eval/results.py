@@ -29,8 +29,11 @@ __all__ = [
     "UnitOutput",
     "episode_record",
     "load_trajectory",
+    "oracle_spl",
+    "oracle_success",
     "read_results",
     "record_key",
+    "stop_rule",
     "trajectory_path",
 ]
 
@@ -61,6 +64,9 @@ RECORD_FIELDS = (
     "degraded_updates",
     "perception_failures",
     "memory_releases",
+    "stop_rule",
+    "oracle_success",
+    "oracle_spl",
 )
 """Every line of ``episodes.jsonl`` has these keys. ``survival_m`` is L_survive of the CFSR with
 the progress window W = 5 (computed for every episode; the CFSR uses failed ones only);
@@ -68,7 +74,37 @@ the progress window W = 5 (computed for every episode; the CFSR uses failed ones
 default window of 1 step, DESIGN 5's definition; Fail@CF counts it over failed episodes);
 ``degraded_updates`` perception results with a failed part, ``perception_failures`` failed
 perception calls (the policy's count), ``memory_releases`` beliefs TARIC's memory dropped on
-negative evidence (0 for the methods without that memory)."""
+negative evidence (0 for the methods without that memory). ``success`` is the paper's success
+under the run's ``stop_rule`` ("self": the method stopped within 3 m of a visible goal;
+``taric.sim.episode``); ``oracle_success`` / ``oracle_spl`` are the oracle-stop success of the
+same trajectory (it came within 3 m of the goal with the goal visible) and its SPL, with the path
+length at that moment. Records of runs before self-stop have neither field, and their
+``success`` is the oracle stop's (``oracle_success(record)`` reads either).
+
+Terminations: "success", "false-stop" (the method stopped elsewhere), "takeover", "stuck",
+"timeout" (``taric.sim.episode.TERMINATIONS``)."""
+
+
+_SELF_STOP_FIELDS = ("stop_rule", "oracle_success", "oracle_spl")
+_REQUIRED = tuple(name for name in RECORD_FIELDS if name not in _SELF_STOP_FIELDS)
+"""What a record must have to be read: a run before self-stop lacks ``_SELF_STOP_FIELDS``."""
+
+
+def oracle_success(record: dict) -> bool:
+    """A record's oracle-stop success: its ``oracle_success``, or, for a record of a run before
+    self-stop (no ``stop_rule``), its ``success``, which was the oracle stop's."""
+    return bool(record["oracle_success"] if "oracle_success" in record else record["success"])
+
+
+def stop_rule(record: dict) -> str:
+    """A record's stop rule: its ``stop_rule``, "oracle" for a record of a run before self-stop."""
+    return str(record.get("stop_rule", "oracle"))
+
+
+def oracle_spl(record: dict) -> float:
+    """A record's oracle-stop SPL (its ``spl`` for a record of a run before self-stop)."""
+    return float(record["oracle_spl"] if "oracle_spl" in record else record["spl"])
+
 
 KEY_FIELDS = ("method", "scene", "episode", "seed", "platform")
 
@@ -120,6 +156,15 @@ def episode_record(result: EpisodeResult, world: World, *, method: str, seed: in
         "degraded_updates": int(result.perception_failures),
         "perception_failures": int(getattr(stats, "perception_failures", result.perception_failures)),
         "memory_releases": int(getattr(stats, "memory_releases", 0)),
+        "stop_rule": result.stop_rule,
+        "oracle_success": bool(result.oracle_success),
+        "oracle_spl": float(
+            metrics.spl(
+                result.oracle_success,
+                episode.shortest_path_m,
+                result.path_length_m if result.oracle_path_length_m is None else result.oracle_path_length_m,
+            )
+        ),
     }
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in record.items()}
 
@@ -226,7 +271,7 @@ def _read_lines(
             record = json.loads(raw)
             if not isinstance(record, dict):
                 raise ValueError("not a result record")
-            missing = [name for name in RECORD_FIELDS if name not in record] if check else []
+            missing = [name for name in _REQUIRED if name not in record] if check else []
             if missing:  # e.g. a run folder written by an older taric
                 raise ValueError(f"not a result record: no {', '.join(missing)}")
         except ValueError as error:

@@ -2,8 +2,9 @@
 
 ``make_policy(name, perception, platform=..., rng=...)`` builds a method for one episode.
 TARIC and its ablations are ``TaricNavigator`` with the core config's switches
-(``taric.policies.taric``); the ``*-style`` baselines are mechanism re-implementations of the
-paper's baselines on the same perception, not the original models (``taric.policies.baselines``).
+(``taric.policies.taric``); the ``*-style`` and ``*-native`` baselines are mechanism
+re-implementations of the paper's baselines on the same perception, not the original models
+(``taric.policies.baselines``).
 The ``REFERENCES`` bound the task with the ground truth (``taric.policies.reference``):
 ``oracle-route`` follows the true route, ``taric-oracle-exploration`` is TARIC with the true route
 direction as its exploration bearing. Only they are given the world and the goal
@@ -21,9 +22,11 @@ from taric.config import TaricConfig
 from taric.perception.base import Perception
 from taric.policies.base import Policy, PolicyStats, parse_phrases
 from taric.policies.baselines import (
+    EzRealNativePolicy,
     EzRealStylePolicy,
     GenieStylePolicy,
     NaviLLMStylePolicy,
+    NoMaDNativePolicy,
     NoMaDStylePolicy,
     StreamVLNStylePolicy,
 )
@@ -56,10 +59,14 @@ BASELINES: dict[str, type[Policy]] = {
     "navillm-style": NaviLLMStylePolicy,
     "streamvln-style": StreamVLNStylePolicy,
     "ezreal-style": EzRealStylePolicy,
+    "ezreal-native": EzRealNativePolicy,
     "genie-style": GenieStylePolicy,
     "nomad-style": NoMaDStylePolicy,
+    "nomad-native": NoMaDNativePolicy,
 }
-"""The baselines' mechanism re-implementations by name."""
+"""The baselines' mechanism re-implementations by name, in table order; ``*-native`` is the
+released system's own mechanism where the ``*-style`` version lends it TARIC's modules
+(``taric.policies.baselines``)."""
 
 REFERENCES: tuple[str, ...] = ("oracle-route", "taric-oracle-exploration")
 """The reference methods, which use the ground truth (``taric.policies.reference``), in table order."""

@@ -52,8 +52,9 @@ Decisions (the issue leaves them open):
   hugs. The heading
   is the direction to the target; the robot's controller turns in place first when it is more
   than 60 deg off, as for every method, so the guidance never asks for a turn in place. Within
-  0.3 m of a route's end at the goal, the guidance stops the robot (the runner ends the episode on
-  arrival; this only avoids circling an end point that failed the stop test).
+  0.3 m of a route's end at the goal, the guidance stops the robot (``Guidance.stop``: its
+  self-stop, at a cell that ends an episode by construction of the end tiers above; under the
+  oracle stop rule the runner has ended the episode on arrival already).
 * **Guidance form.** ``mode`` "oracle", ``visible`` False (no goal cue), ``bearing_rad`` =
   ``heading_rad`` (the route direction), no memory, no cone, and empty sector arrays (no sector
   evidence: the route is traversable by construction). Without a route (every capture so far
@@ -585,7 +586,7 @@ class OracleRoutePolicy(Policy):
         self._along_m = max(self._along_m, along)
         distance = math.hypot(target[0] - xy[0], target[1] - xy[1])
         if route.reaches_goal and total - along < _STOP_AT_END_M and distance < _STOP_AT_END_M:
-            return _guidance(route.stamp_s, None, None)
+            return _guidance(route.stamp_s, None, None, stop=True)  # the route's end: arrived
         heading = route.to_odom_yaw(math.atan2(target[1] - xy[1], target[0] - xy[0]))
         return _guidance(route.stamp_s, heading, heading)
 
@@ -606,8 +607,11 @@ _EMPTY_BOOL.setflags(write=False)
 _EMPTY_FLOAT.setflags(write=False)
 
 
-def _guidance(stamp_s: float, heading: float | None, bearing: float | None) -> Guidance:
+def _guidance(
+    stamp_s: float, heading: float | None, bearing: float | None, *, stop: bool = False
+) -> Guidance:
     return Guidance(
+        stop=stop,
         stamp_s=stamp_s,
         visible=False,
         mode="oracle",

@@ -578,15 +578,19 @@ class LookaheadGoal:
 def lookahead_goal(guidance: Guidance, world_from_base: ArrayLike, lookahead_m: float) -> LookaheadGoal:
     """The look-ahead goal of one guidance at the robot's pose: ``lookahead_m`` along the executable
     heading ("drive"), the robot's position with the turn target's yaw ("turn"), or the current pose
-    ("hold") when there is neither a heading nor a turn. The goal is level (pure yaw) at the base's height."""
+    ("hold") when the method has arrived (``Guidance.stop``) or there is neither a heading nor a turn.
+    The goal is level (pure yaw) at the base's height."""
     if not (math.isfinite(lookahead_m) and lookahead_m > 0):
         raise ValueError(f"lookahead_m must be finite and > 0, actual value: {lookahead_m!r}")
     base = check_pose(world_from_base, "world_from_base")
     position = base[:3, 3].copy()
     kind: Literal["drive", "turn", "hold"]
-    if guidance.turn_in_place:
-        yaw = guidance.turn_target_rad if guidance.turn_target_rad is not None else guidance.heading_rad
-        kind, yaw = "turn", yaw if yaw is not None else yaw_of(base)
+    yaw: float
+    if guidance.stop:
+        kind, yaw = "hold", yaw_of(base)
+    elif guidance.turn_in_place:
+        target = guidance.turn_target_rad if guidance.turn_target_rad is not None else guidance.heading_rad
+        kind, yaw = "turn", target if target is not None else yaw_of(base)
     elif guidance.heading_rad is not None:
         kind, yaw = "drive", guidance.heading_rad
         position[:2] += lookahead_m * np.array([math.cos(yaw), math.sin(yaw)])
@@ -730,6 +734,7 @@ def _guidance_items(guidance: Guidance) -> list[tuple[str, str]]:
         ("traversable_sectors", str(int(np.count_nonzero(guidance.traversable)))),
         ("perception_ok", str(guidance.perception_ok)),
         ("perception_stamp_s", f"{guidance.stamp_s:.3f}"),
+        ("stop", str(guidance.stop)),
     ]
 
 
@@ -760,6 +765,7 @@ def diagnostics_msg(
             f"{guidance.mode}, {'visible' if guidance.visible else 'not visible'}"
             + (", perception degraded" if not guidance.perception_ok else "")
             + (", nothing traversable in view" if blocked else "")
+            + (", arrived (stop)" if guidance.stop else "")
         )
     statuses = [
         status_cls(

@@ -9,13 +9,15 @@ frame); ``info`` carries the instruction and, at every step, the ground truth: `
 
 Actions: ``{"heading": [yaw rad], "speed": [m/s], "mode": 0 drive | 1 turn in place | 2 stop}``.
 The episode terminates on stop (success if the goal is within 3 m and visible without full
-occlusion, else "stop"), and by the benchmark's own stop rule (``taric.sim.episode.StopRule``, the
-one ``run_episode`` applies): success reached by driving (checked every control tick), takeover,
-and "stuck" (checked every step, i.e. every guidance period); it is truncated at the time budget.
-The same actions give the same end, at the same tick, as ``run_episode`` with the same guidance.
-Reward: the decrease of the straight-line distance to the goal per step, +10 on success, -10 on
-takeover, "stuck" or a failed stop (a simple shaping for users who train; the benchmark does not
-use it).
+occlusion, else "false-stop"), and by the benchmark's own stop rule (``taric.sim.episode.StopRule``,
+the one ``run_episode`` applies): takeover and "stuck" (checked every step, i.e. every guidance
+period), and, under ``EpisodeConfig.stop_rule="oracle"`` only, success reached by driving
+(checked every control tick); under the default "self" rule reaching the goal does not end the
+episode, and ``info["oracle_reached"]`` says whether it has been reached. It is truncated at the
+time budget. The same actions give the same end, at the same tick, as ``run_episode`` with the
+same guidance. Reward: the decrease of the straight-line distance to the goal per step, +10 on
+success, -10 on takeover, "stuck" or a false stop (a simple shaping for users who train; the
+benchmark does not use it).
 """
 
 from __future__ import annotations
@@ -108,6 +110,7 @@ class OutdoorVLNEnv(gym.Env):
         )
         self._t_s, self._tick = 0.0, 0
         self._stop = StopRule(self.world, self.episode, self.config)
+        self._oracle_reached = False
         self._stop.note((float(self._robot.gt[0]), float(self._robot.gt[1])))
         self._distance = self._distance_now()
         return self._observation(), self._info(termination=None)
@@ -117,8 +120,10 @@ class OutdoorVLNEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         command = self._command(action)
         reward, termination = 0.0, None
+        oracle = self.config.stop_rule == "oracle"
         if command.stop:
-            termination = "success" if self._stop.reached_by(self._robot) else "stop"
+            reached = self._stop.reached(self._distance_now(), self._camera_pose())
+            termination = "success" if reached else "false-stop"
         else:
             ticks = max(1, round(self.config.guidance_period_s / self.config.control_period_s))
             for _ in range(ticks):
@@ -128,9 +133,11 @@ class OutdoorVLNEnv(gym.Env):
                 if outcome.takeover:
                     termination = "takeover"
                     break
-                if self._stop.reached_by(self._robot):
-                    termination = "success"
-                    break
+                if not self._oracle_reached and self._stop.reached_by(self._robot):
+                    self._oracle_reached = True
+                    if oracle:
+                        termination = "success"
+                        break
             if termination is None:
                 self._stop.note((float(self._robot.gt[0]), float(self._robot.gt[1])))
                 if self._stop.stuck():
@@ -140,7 +147,7 @@ class OutdoorVLNEnv(gym.Env):
         self._distance = distance
         if termination == "success":
             reward += 10.0
-        elif termination in ("takeover", "stop", "stuck"):
+        elif termination in ("takeover", "false-stop", "stuck"):
             reward -= 10.0
         truncated = termination is None and self._t_s >= self.config.budget_s(self.episode)
         return (
@@ -212,5 +219,6 @@ class OutdoorVLNEnv(gym.Env):
             ),
             "distance_to_goal_m": self._distance_now(),
             "termination": termination,
+            "oracle_reached": self._oracle_reached,
             "t_s": self._t_s,
         }

@@ -11,10 +11,24 @@
   the executable heading. A guidance step is the metrics' step.
 * **Control** every ``control_period_s`` (0.1 s): the robot's controller tracks the heading.
 
-Termination, the same for every method (a project decision; the paper leaves the stop rule open):
-*success* when the robot is within ``stop_radius_m`` (3 m) of the goal with the goal visible
-without full occlusion (the oracle stop of the paper's success definition; checked every control
-tick), *takeover* when it enters terrain its platform cannot enter, *stuck* when every
+Termination, the same for every method (a project decision; the paper leaves the stop rule open).
+``EpisodeConfig.stop_rule`` chooses who stops the robot:
+
+* ``"self"`` (the default, the benchmark's headline): the **method** decides. The episode ends when
+  a guidance carries ``stop`` (``Guidance.stop``): the robot halts and the episode is a *success*
+  when its final distance to the goal is below ``stop_radius_m`` (3 m) with the goal visible
+  without full occlusion from where it stopped (the paper's success: "final distance below 3 m",
+  the robot having stopped there), else a *false-stop*. Coming within 3 m of the goal does not end
+  the episode; the first moment it happens (checked every control tick, as below) is recorded as
+  the *oracle reach* (``EpisodeResult.oracle_success``, with the path length and time then), so
+  one run gives both the self-stop SR and the oracle-stop SR of the same trajectory.
+* ``"oracle"``: the episode ends in *success* the moment the robot is within ``stop_radius_m`` of
+  the goal with the goal visible (checked every control tick): an oracle stops it, and a method's
+  ``stop`` is a *false-stop* unless it comes at that moment. This was the benchmark's rule until
+  self-stop existed; the oracle-stop SR of a ``"self"`` run equals it on every trajectory whose
+  method does not stop before the oracle reach.
+
+For either rule, *takeover* when the robot enters terrain its platform cannot enter, *stuck* when every
 ground-truth position of the last ``stall_window_s`` lies within ``stall_radius_m`` of the current
 one (5 m in 300 s: a robot parked at a distractor or turning in place for 100 perception updates;
 a robot that drives out and back is not stuck; ends what would be a timeout early, so that a
@@ -42,6 +56,8 @@ from taric.sim.world import PLATFORMS, World
 from taric.types import Guidance, Observation
 
 __all__ = [
+    "STOP_RULES",
+    "TERMINATIONS",
     "Episode",
     "EpisodeConfig",
     "EpisodeResult",
@@ -52,6 +68,12 @@ __all__ = [
     "check_episode",
     "run_episode",
 ]
+
+
+STOP_RULES = ("self", "oracle")
+"""``EpisodeConfig.stop_rule`` values (module docstring)."""
+TERMINATIONS = ("success", "false-stop", "takeover", "stuck", "timeout")
+"""How an episode ends (module docstring), in report order."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -119,8 +141,14 @@ class EpisodeConfig:
     """Render and ground-truth visibility range: past the 1000 m farthest start, so that a start can
     be cue-available (a goal 2-4 m wide is ~1 px there: visible to the ground truth, hard to detect)."""
     drift: DriftConfig = field(default_factory=DriftConfig)
+    stop_rule: str = "self"
+    """Who ends an episode at the goal (module docstring): "self", the method's ``Guidance.stop``
+    (the paper's success, the default), or "oracle", the first moment within ``stop_radius_m``
+    with the goal visible."""
 
     def __post_init__(self) -> None:
+        if self.stop_rule not in STOP_RULES:
+            raise ValueError(f"stop_rule must be one of {STOP_RULES}, actual value: {self.stop_rule!r}")
         for name in ("perception_period_s", "guidance_period_s", "control_period_s", "stop_radius_m"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0, actual value: {getattr(self, name)}")
@@ -178,14 +206,26 @@ class StepRecord:
 class EpisodeResult:
     episode: Episode
     termination: str
-    """"success", "takeover", "stuck" or "timeout"."""
+    """One of ``TERMINATIONS``: "success", "false-stop" (the method stopped, not within 3 m of a
+    visible goal), "takeover", "stuck" or "timeout"."""
     success: bool
+    """The paper's success under the episode's stop rule (module docstring)."""
     final_distance_m: float
     path_length_m: float
     duration_s: float
     steps: list[StepRecord]
     perception_updates: int
     perception_failures: int
+    oracle_success: bool = False
+    """The robot came within ``stop_radius_m`` of the goal with the goal visible before the
+    episode ended: what an oracle stop would have made a success (equal to ``success`` under the
+    "oracle" rule)."""
+    oracle_path_length_m: float | None = None
+    """Path length at the oracle reach (the oracle-stop SPL's p), None without one."""
+    oracle_duration_s: float | None = None
+    """Time of the oracle reach, None without one."""
+    stop_rule: str = "self"
+    """The ``EpisodeConfig.stop_rule`` the episode ran under."""
 
     @property
     def positions(self) -> NDArray[np.float64]:
@@ -204,6 +244,8 @@ def camera_from_base_pose(world_from_base: NDArray[np.float64], height_m: float)
 def _command(guidance: Guidance | None, max_speed_mps: float) -> Command:
     if guidance is None:
         return Command(heading_rad=None, speed_mps=0.0)
+    if guidance.stop:
+        return Command(stop=True)  # the method has arrived
     if guidance.turn_in_place:
         return Command(heading_rad=guidance.turn_target_rad, turn_in_place=True)
     if guidance.heading_rad is None or not math.isfinite(guidance.heading_rad):
@@ -213,9 +255,10 @@ def _command(guidance: Guidance | None, max_speed_mps: float) -> Command:
 
 class StopRule:
     """The stop rule of the module docstring, one implementation for ``run_episode`` and the
-    Gymnasium env (``taric.sim.env``): *success* within ``stop_radius_m`` of the goal with the goal
-    visible without full occlusion, asked at every control tick (``reached_by``) and at every
-    guidance step (``reached``, with the step record's distance); *stuck* over the stall window,
+    Gymnasium env (``taric.sim.env``): *reached* within ``stop_radius_m`` of the goal with the goal
+    visible without full occlusion (a success where the method stops, the oracle reach when it
+    does not), asked at every control tick (``reached_by``) and at every guidance step and stop
+    (``reached``, with the step record's distance); *stuck* over the stall window,
     asked at guidance steps (``stuck``, after ``note``); *takeover* is the robot's own outcome
     (``Robot.step``). Construction checks nothing beyond ``EpisodeConfig``'s own validation."""
 
@@ -313,7 +356,22 @@ def run_episode(
     steps: list[StepRecord] = []
     updates = failures = 0
     termination, t_s, tick = "timeout", 0.0, 0
+    oracle_at: tuple[float, float] | None = None  # (path length, time) of the oracle reach
+    self_stop = config.stop_rule == "self"
     command_for = _CommandCache(config.cruise_speed_mps)
+
+    def stopped() -> str:
+        """The outcome of the method's stop here (module docstring); records the final step."""
+        nonlocal oracle_at
+        cam = camera_from_base_pose(robot.world_from_base, config.camera_height_m)
+        record = _record(world, episode, robot, camera, config, t_s, guidance, cam)
+        steps.append(record)
+        if not stop.reached(record.distance_m, cam):
+            return "false-stop"
+        if oracle_at is None:
+            oracle_at = (robot.distance_m, t_s)
+        return "success"
+
     while t_s <= budget_s:
         if pending is not None and t_s >= pending[0] - 1e-9:
             guidance = navigator.update(pending[1])
@@ -323,6 +381,9 @@ def run_episode(
             updates += 1
             failures += int(bool(getattr(pending[1], "failures", ())))
             pending = None
+            if guidance.stop:
+                termination = stopped()
+                break
         if t_s >= next_capture_s - 1e-9 and pending is None:
             pending = (
                 t_s + config.perception_latency_s,
@@ -333,12 +394,17 @@ def run_episode(
         if tick % ticks_per_guidance == 0:
             if guidance is not None:
                 guidance = navigator.guide(robot.odom_from_base)
+                if guidance.stop:
+                    termination = stopped()
+                    break
             cam = camera_from_base_pose(robot.world_from_base, config.camera_height_m)
             record = _record(world, episode, robot, camera, config, t_s, guidance, cam)
             steps.append(record)
-            if stop.reached(record.distance_m, cam):
-                termination = "success"
-                break
+            if oracle_at is None and stop.reached(record.distance_m, cam):
+                oracle_at = (robot.distance_m, t_s)
+                if not self_stop:
+                    termination = "success"
+                    break
             stop.note(record.xy_m)
             if stop.stuck():
                 termination = "stuck"
@@ -349,13 +415,15 @@ def run_episode(
         if outcome.takeover:
             termination = "takeover"
             break
-        if stop.reached_by(robot):
-            steps.append(_record(world, episode, robot, camera, config, t_s, guidance))
-            termination = "success"
-            break
+        if oracle_at is None and stop.reached_by(robot):
+            oracle_at = (robot.distance_m, t_s)
+            if not self_stop:
+                steps.append(_record(world, episode, robot, camera, config, t_s, guidance))
+                termination = "success"
+                break
     final_distance = float(np.linalg.norm(robot.gt[:2] - goal_xy))
-    if termination not in ("success", "stuck"):  # the terminal state is a step too (takeover,
-        # budget end); a stuck episode ends on the guidance step that found it stuck
+    if termination in ("takeover", "timeout"):  # the terminal state is a step too; a stop or a
+        # success records its own, a stuck episode ends on the guidance step that found it stuck
         steps.append(_record(world, episode, robot, camera, config, t_s, guidance))
     return EpisodeResult(
         episode=episode,
@@ -367,6 +435,10 @@ def run_episode(
         steps=steps,
         perception_updates=updates,
         perception_failures=failures,
+        oracle_success=oracle_at is not None,
+        oracle_path_length_m=None if oracle_at is None else oracle_at[0],
+        oracle_duration_s=None if oracle_at is None else oracle_at[1],
+        stop_rule=config.stop_rule,
     )
 
 
@@ -396,7 +468,7 @@ class _CommandCache:
         key = (
             None
             if guidance is None
-            else (guidance.turn_in_place, guidance.turn_target_rad, guidance.heading_rad)
+            else (guidance.stop, guidance.turn_in_place, guidance.turn_target_rad, guidance.heading_rad)
         )
         if key != self._key:
             self._key, self._command = key, _command(guidance, self.max_speed_mps)

@@ -74,3 +74,8 @@ taric:
       # theta_min_rad: 0.2617993877991494  # Cone half-angle at zero uncertainty
       # theta_max_rad: 1.0471975511965976  # Cone half-angle as uncertainty grows without bound
       # gamma_m2: 1.0  # Uncertainty scale of the cone: theta = theta_min + (1 - exp(-c / gamma)) (theta_max -...
+    # stop:
+      # enabled: true  # False: the method never stops itself (an episode then ends by takeover, stuck or timeout)
+      # range_m: 2.0  # Stop when the goal's estimated ground point is within this of the robot
+      # tile_score: 0.5  # A fine goal tile with at least this raw score shows the goal (the level at which a...
+      # memory_gate_m: .nan  # TARIC's stop (`TaricNavigator.arrived`): with a value, the memory's belief gives the... (.nan: None)

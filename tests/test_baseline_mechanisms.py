@@ -369,10 +369,10 @@ def test_nomad_native_guidance_depends_on_its_seed_only() -> None:
 
 @pytest.mark.parametrize("name", [m for m in METHODS if m not in REFERENCES])
 def test_each_method_stops_at_a_goal_it_sees_up_close_and_not_far_from_it(name) -> None:
-    """A 3 m goal standing 2 m ahead (its foot in tile row 6: 2.13 m by the ground contact, for a
-    camera 1 m high) does not stop a method at once (> 2 m); read out 0.5 m closer (1.63 m: odometry
-    carries the frame's point) it stops every method that reads the text goal, and 2.5 m back
-    (4.6 m) none. At 20 m (foot in row 4: 10.7 m) none stops. NoMaD-native cannot read a text goal
+    """A 3 m goal standing 2 m ahead (its foot in tile row 6, whose top edge bounds it at 2.67 m for
+    a camera 1 m high) does not stop a method at once (> 2 m); read out 0.8 m closer (1.87 m:
+    odometry carries the frame's point) it stops every method that reads the text goal, and 2.5 m
+    back (5.2 m) none. At 20 m (foot in row 4: no bound) none stops. NoMaD-native cannot read a text goal
     and never stops."""
     for distance_m, expected in ((2.0, name != "nomad-native"), (20.0, False)):
         perception = ScriptedPerception(
@@ -380,5 +380,5 @@ def test_each_method_stops_at_a_goal_it_sees_up_close_and_not_far_from_it(name) 
         )
         p = policy(name, perception=perception)
         assert not p.act(make_obs(0.0, 0.0, 0.0)).stop, (name, distance_m)
-        assert p.guide(make_obs(0.5, 0.0, 0.0).world_from_base).stop is expected, (name, distance_m)
+        assert p.guide(make_obs(0.8, 0.0, 0.0).world_from_base).stop is expected, (name, distance_m)
         assert not p.guide(make_obs(-2.5, 0.0, 0.0).world_from_base).stop

@@ -189,8 +189,9 @@ def test_pixel_bearing_world_yaw() -> None:
 def test_apparent_goal_point_meets_the_ground_under_the_lowest_lit_tile_row() -> None:
     """Known answer: a level camera 0.8 m above flat ground, focal 320 px; a standing goal lights
     fine tiles (column 6 of 12, over the whole 640 x 480 image) from row 3 (v 180-240, above the
-    horizon v = 240) down to its foot in row 5, whose centre (346.7, 330) px has a ray meeting the
-    ground 0.8 * 320 / 90 = 2.844 m ahead and 26.67 * 2.844 / 320 m right."""
+    horizon v = 240) down to its foot in row 5 (v 300-360), whose top edge's ray (at the column's
+    centre, u = 346.7 px) meets the ground 0.8 * 320 / 60 = 4.267 m ahead (the farthest the foot can
+    be) and 26.67 * 4.267 / 320 m right."""
     from taric.cues import apparent_goal_point
     from taric.geometry import forward_camera_pose, pose_from_xy_yaw
 
@@ -204,7 +205,7 @@ def test_apparent_goal_point_meets_the_ground_under_the_lowest_lit_tile_row() ->
     scores = np.zeros((8, 12))
     scores[3:6, 6] = 0.9
     scores[1:3, 3] = 0.9  # a thing above the horizon (its foot too): not where the goal stands
-    forward = 0.8 * 320.0 / 90.0
+    forward = 0.8 * 320.0 / 60.0
     np.testing.assert_allclose(
         point(scores), [10.0 + forward, 5.0 - (6.5 * 640 / 12 - 320.0) * forward / 320.0]
     )
@@ -222,7 +223,7 @@ def test_apparent_goal_point_meets_the_ground_under_the_lowest_lit_tile_row() ->
     assert point(broken) is None
     assert point(np.zeros((8, 12))) is None
     close = scores.copy()
-    close[3:7, 7] = 0.6  # another column's foot in row 6: 0.8 * 320 / 150 ahead
-    assert point(close)[0] == pytest.approx(10.0 + 0.8 * 320.0 / 150.0)
+    close[3:7, 7] = 0.6  # another column's foot in row 6 (v 360-420): 0.8 * 320 / 120 ahead
+    assert point(close)[0] == pytest.approx(10.0 + 0.8 * 320.0 / 120.0)
     close[7, 7] = 0.6  # lit down to the bottom row: no foot seen there, column 6 stands
     np.testing.assert_allclose(point(close), point(scores))

@@ -405,11 +405,11 @@ def test_stale_view_filter_skips_turned_frames_never_twice_in_a_row() -> None:
 
 def test_taric_stops_at_a_goal_it_sees_up_close_and_not_far_from_it() -> None:
     """Self-stop (``StopConfig``): a 3 m goal whose foot is on the ground 2 m ahead shows down to
-    tile row 6, whose centre ray meets the ground 1 * 320 / 150 = 2.13 m ahead: not yet within
-    2 m; read out 0.5 m further on (odometry carries the point), 1.63 m: stop. At 20 m the foot is
-    in row 4 (10.7 m): no stop, though the goal is as visible; nor for a goal that does not stand
-    above the horizon (a flat thing on the ground)."""
-    closer = make_obs(0.5, 0.0, 0.0).world_from_base
+    tile row 6, whose top edge's ray meets the ground 1 * 320 / 120 = 2.67 m ahead (the bound):
+    not yet within 2 m; read out 0.8 m further on (odometry carries the point), 1.87 m: stop. At
+    20 m the foot is in row 4, whose top edge is the horizon (no bound): no stop, though the goal is
+    as visible; nor for a goal that does not stand above the horizon (a flat thing on the ground)."""
+    closer = make_obs(0.8, 0.0, 0.0).world_from_base
     for distance_m, height_m, expected in ((2.0, 3.0, True), (20.0, 3.0, False), (2.0, 0.0, False)):
         perception = ScriptedPerception(
             goal_in_world=np.array([distance_m, 0.0, 0.0]), goal_visible=True, goal_height_m=height_m

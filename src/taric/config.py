@@ -301,10 +301,13 @@ class StopConfig:
     """Stop when the goal's estimated ground point is within this of the robot. Project decision:
     the success radius (3 m) is to the goal's centre, while the foot a camera sees is the goal's
     near face, about half the goal's size closer (the scenes' goals are 1.5-3.5 m wide: 0.75-1.75
-    m), so 3 m less 1 m. The estimate is quantised by the 8 fine-tile rows of a 480 px image (a
-    row's centre at 2.8 m, 1.7 m and 1.2 m for a camera 0.8 m high with a 320 px focal length;
-    the bottom row never counts, ``apparent_goal_point``), and is carried to the current pose by
-    odometry, so a goal seen at the 2.8 m row stops the robot once it has come 0.8 m closer."""
+    m), so 3 m less 1 m. The estimate is an upper bound quantised by the 8 fine-tile rows of a
+    480 px image (the top edges of rows 5 and 6 at 4.3 m and 2.1 m for a camera 0.8 m high with a
+    320 px focal length; a foot in row 4 or higher has no bound, the bottom row never counts:
+    ``apparent_goal_point``), and is carried to the current pose by odometry, so a goal seen in row
+    5 stops the robot once it has come 2.3 m closer. Measured on the project's Wild episodes
+    (seed 0, episodes 0-29): with the row's centre instead (2.8 m for row 5, whose foot may lie
+    anywhere in 2.1-4.3 m) most stops that missed fell 3-10 m from the goal's centre."""
     tile_score: float = 0.5
     """A fine goal tile with at least this raw score shows the goal (the level at which a tile
     holds a few goal pixels in the simulator's perception, as ``NoMaDStyleConfig.near_tile_score``)."""

@@ -121,8 +121,10 @@ def apparent_goal_point(
     its foot, below the horizon and above the bottom row (unlit tiles under the foot: the ground in
     front of it is seen), up past the horizon. The run may skip single unlit tiles (a model's tile
     scores are noisy). The foot is the lowest of the qualifying columns' feet; the ray through that
-    tile row's centre and the mean column of the row's qualifying tiles is intersected with the
-    level ground plane z = ``ground_z_m`` (the ground under the robot: its base pose's height).
+    tile row's *top* edge (the farthest the foot can be, given its tile: the range is an upper bound,
+    so that "within r" means surely within r, not within r give or take a tile's 2-4 m at the
+    rows near the horizon) and the mean column of the row's qualifying tiles is intersected with
+    the level ground plane z = ``ground_z_m`` (the ground under the robot: its base pose's height).
 
     None when no column qualifies: nothing lit; a run that stays below the horizon (a patch of
     ground or a low thing that shares a word with the goal, not a standing object); a run down to
@@ -164,10 +166,10 @@ def apparent_goal_point(
     if best_row < 0:
         return None
     chosen = boxes[best_row, foot_cols]
-    pixel = np.array([0.5 * (chosen[:, 0] + chosen[:, 2]).mean(), 0.5 * (chosen[0, 1] + chosen[0, 3])])
+    pixel = np.array([0.5 * (chosen[:, 0] + chosen[:, 2]).mean(), chosen[0, 1]])
     ray = rotation @ camera.pixel_to_ray(pixel)
     if not ray[2] < -1e-9:
-        return None  # the foot at or above the horizon
+        return None  # the foot's tile reaches the horizon: no bound on its range
     t = drop / -float(ray[2])
     return np.array([origin[0] + t * ray[0], origin[1] + t * ray[1]])
 

@@ -305,9 +305,11 @@ class StopConfig:
     480 px image (the top edges of rows 5 and 6 at 4.3 m and 2.1 m for a camera 0.8 m high with a
     320 px focal length; a foot in row 4 or higher has no bound, the bottom row never counts:
     ``apparent_goal_point``), and is carried to the current pose by odometry, so a goal seen in row
-    5 stops the robot once it has come 2.3 m closer. Measured on the project's Wild episodes
-    (seed 0, episodes 0-29): with the row's centre instead (2.8 m for row 5, whose foot may lie
-    anywhere in 2.1-4.3 m) most stops that missed fell 3-10 m from the goal's centre."""
+    5 stops the robot once it has come 2.3 m closer. Why the bound: with the row's centre instead
+    (2.8 m for row 5, whose foot may lie anywhere in 2.1-4.3 m), a stop "within 2 m" was often
+    not; on the project's reduced protocol (seed 0, 30 episodes per scene, 11 methods) the
+    centre gave 61 false stops (at commit 4c8ece0), 44 of them 3-10 m from the goal's centre; the
+    bound 40 and 29 (the archived run, docs/results/taric-selfstop-2026-12-20.tar.gz)."""
     tile_score: float = 0.5
     """A fine goal tile with at least this raw score shows the goal (the level at which a tile
     holds a few goal pixels in the simulator's perception, as ``NoMaDStyleConfig.near_tile_score``)."""
@@ -317,9 +319,10 @@ class StopConfig:
     the goal), otherwise the apparent point does; a belief alone never stops the robot. None
     (the default): the apparent point, as for every method. Project decision, measured on the
     project's Wild episodes 0-9 of seed 0 (TARIC with the oracle exploration bearing, so that
-    most units come near their goal): with 5 m, the belief agreed with the frame at every stop
-    but lay 4-5 m off the goal near it (the triangulated belief is coarser than one close frame's
-    ground contact), and turned a stop 0.9 m from the goal's point into one 6.8 m from the goal."""
+    most units come near their goal; at the time the point was a tile row's centre and the range
+    2.5 m): with 5 m, the belief agreed with the frame at every stop but lay 4-5 m off the goal
+    near it (the triangulated belief is coarser than one close frame's ground contact), and
+    turned a stop whose frame point lay 0.9 m from the goal into one 6.8 m from the goal."""
 
     def __post_init__(self) -> None:
         _require(isinstance(self.enabled, bool), f"enabled must be a bool, actual value: {self.enabled!r}")

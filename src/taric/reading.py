@@ -175,8 +175,10 @@ class FrameCues:
     """Raw 8x12 goal tile scores (96,), None when the goal call failed."""
     perception_ok: bool
     goal_point_xy: NDArray[np.float64] | None = None
-    """The goal's apparent ground point (x, y, odometry frame; ``taric.cues.apparent_goal_point``)
-    when a fine tile shows the goal and its foot lies below the horizon: the stop's range cue."""
+    """The goal's apparent ground point (x, y, odometry frame; ``taric.cues.apparent_goal_point``):
+    where the ray through the top edge of a standing goal's foot tile meets the ground, an upper
+    bound on its range; None when no column of fine tiles shows a standing goal with its foot below
+    the horizon. The stop's range cue."""
 
     @property
     def cue_bearing_rad(self) -> float:
@@ -224,9 +226,12 @@ def read_cues(
             camera,
             world_from_cam,
             float(obs.world_from_base[2, 3]),
-            (stop or StopConfig()).tile_score,
+            (stop or _DEFAULT_STOP).tile_score,
         ),
     )
+
+
+_DEFAULT_STOP = StopConfig()
 
 
 def stop_range_m(point_xy: NDArray[np.float64] | None, world_from_base: NDArray[np.float64]) -> float:

@@ -72,6 +72,7 @@ from taric.eval.runner import (
     run_episode_set,
     simulate_unit,
 )
+from taric.sim.episode import TERMINATIONS as EPISODE_TERMINATIONS
 
 if TYPE_CHECKING:
     from taric.perception.base import Perception
@@ -337,7 +338,8 @@ def _latex(text: str) -> str:
 
 # -- diagnostics ----------------------------------------------------------------------------------
 
-TERMINATIONS = ("success", "false-stop", "takeover", "stuck", "timeout")
+TERMINATIONS = EPISODE_TERMINATIONS
+"""How a unit ends (``taric.sim.episode.TERMINATIONS``), in the diagnostics' column order."""
 
 
 def net_progress(start_distance_m: float, final_distance_m: float) -> float:

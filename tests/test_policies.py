@@ -2,6 +2,7 @@
 (hand-computed headings), determinism, and a short simulated episode of every method (the
 references' own tests: ``test_reference_policies.py``)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -121,9 +122,21 @@ def test_variants_are_taric_with_its_additions_on_request() -> None:
     from taric.policies import VARIANTS
 
     assert not set(VARIANTS) & set(METHODS)
-    assert len(VARIANTS) == 2 * len(ADDITIONS) + 2
+    assert len(VARIANTS) == 2 * len(ADDITIONS) + 3
     assert VARIANTS["taric-paper+near-field"] == "paper_plus_near_field"
     assert VARIANTS["taric+drift-aware"] == "full_plus_drift_aware"
+
+
+def test_taric_without_its_additions_differs_from_taric_only_by_the_evidence_floor() -> None:
+    """``taric-no-additions`` is ``taric`` with the one addition it has on by default switched off."""
+    taric = build("taric", ScriptedPerception(), platform="scout_mini", rng=np.random.default_rng(0))
+    bare = build(
+        "taric-no-additions", ScriptedPerception(), platform="scout_mini", rng=np.random.default_rng(0)
+    )
+    assert taric.config.gate.evidence_floor is not None and bare.config.gate.evidence_floor is None
+    assert bare.config == dataclasses.replace(
+        taric.config, gate=dataclasses.replace(taric.config.gate, evidence_floor=None)
+    )
 
 
 @pytest.mark.parametrize("platform, tau", [("scout_mini", 0.7), ("go1", 0.5)])

@@ -47,6 +47,7 @@ ABLATIONS = (
     *(f"{prefix}_plus_{name}" for prefix in ("paper", "full") for name in ADDITIONS),
     "paper_plus_all",
     "all_additions",
+    "no_additions",
 )
 """The names ``TaricConfig.ablation`` takes."""
 
@@ -647,8 +648,9 @@ class TaricConfig:
         (the exact memory bootstrap, every addition beyond the paper off) and ``"paper_literal"``
         (that bootstrap and the coarse-tile focus pixel); ``"paper_plus_<addition>"``, the
         paper's method with one addition (``ADDITIONS``), ``"full_plus_<addition>"`` this config
-        with one, ``"all_additions"`` this config with every addition on and ``"paper_plus_all"``
-        the paper's method with every one."""
+        with one, ``"all_additions"`` this config with every addition on, ``"no_additions"`` with
+        every one off (the project's method without the evidence floor, its one addition on by
+        default) and ``"paper_plus_all"`` the paper's method with every one."""
         if name == "full":
             return self
         if name == "no_cue_extraction":
@@ -664,6 +666,8 @@ class TaricConfig:
             for addition in ADDITIONS:
                 config = config.with_addition(addition)
             return config
+        if name == "no_additions":
+            return self.without_additions()
         if name == "paper_plus_all":
             return self.ablation("paper_bootstrap").ablation("all_additions")
         if name.startswith("paper_plus_") and name[len("paper_plus_") :] in ADDITIONS:

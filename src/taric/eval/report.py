@@ -133,12 +133,13 @@ _ADDITION_LABELS = (
 BEYOND = (
     ("taric-paper", "TARIC, the paper's method"),
     *((f"taric-paper+{name}", f"the paper's + {label}") for name, label in _ADDITION_LABELS),
+    ("taric-no-additions", "ours, every addition off"),
     ("taric", "TARIC (ours: robust memory)"),
     *((f"taric+{name}", f"ours + {label}") for name, label in _ADDITION_LABELS),
 )
 """Rows of the "beyond the paper" table: the paper's method, each addition alone on top of it and
-all together, then the same on top of ``taric`` (``taric.config.ADDITIONS``,
-``taric.policies.VARIANTS``)."""
+all together, then ours without any addition and the same on top of ``taric``
+(``taric.config.ADDITIONS``, ``taric.policies.VARIANTS``)."""
 _BEYOND_METRICS = ("sr", "spl", "fail_at_cf", "cfsr@50")
 _VARIANT_ROWS = {name for name, _ in BEYOND} - {"taric", "taric-paper"}
 _ABLATED = {name for name, _ in ABLATIONS[:-1]} | _VARIANT_ROWS

@@ -86,10 +86,13 @@ VARIANTS: dict[str, str] = {
     },
     "taric-paper+all": "paper_plus_all",
     "taric+all": "all_additions",
+    "taric-no-additions": "no_additions",
 }
 """TARIC with its additions beyond the paper (``taric.config.ADDITIONS``): ``taric-paper+<addition>``
-the paper's method with one addition, ``taric+<addition>`` the project's with one, and ``+all`` with
-every one; the ``TaricConfig.ablation`` each runs. Valid for ``taric benchmark --methods`` (the
+the paper's method with one addition, ``taric+<addition>`` the project's with one, ``+all`` with
+every one, and ``taric-no-additions`` the project's with none (without the evidence floor that
+``taric`` has on by default: the floor's confirmation on the full protocol); the
+``TaricConfig.ablation`` each runs. Valid for ``taric benchmark --methods`` (the
 "beyond the paper" table), not in ``METHODS``, so that the default protocol stays the paper's."""
 
 REFERENCES: tuple[str, ...] = ("oracle-route", "taric-oracle-exploration")

@@ -5,7 +5,7 @@ taric:
   ros__parameters:
     instruction: ""  # navigation instruction; empty: wait for one on instruction_topic
     platform: "scout_mini"  # platform preset (sets tau_trav) (go1 | scout_mini)
-    ablation: "full"  # the paper's ablation presets applied to the config (full | no_cue_extraction | 2d_memory | no_grounding | paper_bootstrap | paper_literal | paper_plus_evidence_floor | paper_plus_consistency | paper_plus_near_field | paper_plus_progress | paper_plus_drift_aware | full_plus_evidence_floor | full_plus_consistency | full_plus_near_field | full_plus_progress | full_plus_drift_aware | paper_plus_all | all_additions)
+    ablation: "full"  # the paper's ablation presets applied to the config (full | no_cue_extraction | 2d_memory | no_grounding | paper_bootstrap | paper_literal | paper_plus_evidence_floor | paper_plus_consistency | paper_plus_near_field | paper_plus_progress | paper_plus_drift_aware | full_plus_evidence_floor | full_plus_consistency | full_plus_near_field | full_plus_progress | full_plus_drift_aware | paper_plus_all | all_additions | no_additions)
     image_topic: "camera/image"  # sensor_msgs/Image, or CompressedImage with image_transport compressed
     image_transport: "raw"  # raw: sensor_msgs/Image; compressed: sensor_msgs/CompressedImage (raw | compressed)
     camera_info_topic: "camera/camera_info"  # sensor_msgs/CameraInfo of the image

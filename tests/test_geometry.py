@@ -140,11 +140,25 @@ def test_invert_then_compose_is_identity() -> None:
         (np.full((4, 4), np.nan), "finite"),
         (np.diag([2.0, 2.0, 2.0, 1.0]), "rotation"),
         (np.diag([1.0, 1.0, -1.0, 1.0]), "rotation"),
+        (np.diag([1.0, 1.0 + 2e-6, 1.0, 1.0]), "rotation"),  # |R^T R - I| = 4e-6 > 1e-6
+        (np.array([[1.0, 2e-6, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), "rotation"),
+        (np.diag([1.0, 1.0, 1.0, 2.0]), "bottom row"),
+        (np.array([[1.0, 0, 0, np.inf], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), "finite"),
     ],
 )
 def test_check_pose_rejects(pose, match) -> None:
     with pytest.raises(ValueError, match=match):
         check_pose(pose, "world_from_cam")
+
+
+def test_check_pose_accepts_rotations_within_the_tolerance() -> None:
+    """Orthonormal within 1e-6 (|R^T R - I| entry by entry) and det +1 passes, as float64."""
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        pose = pose_from_xy_yaw(*rng.normal(size=2), rng.uniform(-4.0, 4.0), rng.normal())
+        pose[:3, :3] *= 1.0 + 4e-7
+        out = check_pose(pose.tolist())
+        assert out.dtype == np.float64 and np.array_equal(out, pose)
 
 
 def test_check_pose_names_the_value() -> None:

@@ -60,6 +60,9 @@ def test_observation_owns_its_poses() -> None:
         ([0.1, 0.2], "shape"),
         ([0.1, 0.2, -0.1], r"\[0, 1\]"),
         ([0.1, math.inf, 0.2], "finite"),
+        ([math.nan, 0.5, 0.2], "finite"),
+        ([2.0, math.nan, -1.0], "finite"),  # not finite is named before out of range
+        ([0.1, 0.2, 1.0 + 1e-12], r"\[0, 1\]"),
         (["a", "b", "c"], "numeric"),
     ],
 )
@@ -69,6 +72,8 @@ def test_check_scores_rejects(scores, match) -> None:
 
 
 def test_check_scores_accepts_and_converts() -> None:
+    assert check_scores([-0.0, 1.0], 2).tolist() == [0.0, 1.0]
+    assert check_scores([], 0).shape == (0,)
     out = check_scores(["0.5", 1, 0.0], 3)
     assert out.dtype == np.float64
     np.testing.assert_array_equal(out, [0.5, 1.0, 0.0])

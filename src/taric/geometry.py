@@ -38,8 +38,6 @@ BASE_FROM_OPTICAL: NDArray[np.float64] = np.array(
 BASE_FROM_OPTICAL.setflags(write=False)
 
 _ROTATION_TOL = 1e-6
-_EYE3 = np.eye(3)
-_EYE3.setflags(write=False)
 
 
 @overload
@@ -61,15 +59,25 @@ def check_pose(pose: ArrayLike, name: str = "pose") -> NDArray[np.float64]:
     matrix = np.asarray(pose, dtype=np.float64)
     if matrix.shape != (4, 4):
         raise ValueError(f"{name} must be a 4x4 matrix, actual shape: {matrix.shape}")
-    if not math.isfinite(float(matrix.sum())):
+    # in Python floats: ~3x faster than numpy on 16 numbers, and poses are checked ~10 times a
+    # perception update
+    rows = matrix.tolist()
+    if not all(math.isfinite(value) for row in rows for value in row):
         raise ValueError(f"{name} must be finite, actual value:\n{matrix}")
-    rotation = matrix[:3, :3]
-    gram_error = float(np.abs(rotation.T @ rotation - _EYE3).max())
-    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rotation.tolist()  # det = (r0 x r1) . r2, in floats:
+    (a0, a1, a2, _), (b0, b1, b2, _), (c0, c1, c2, _), bottom = rows
+    gram_error = max(  # |R^T R - I|, entry by entry: the columns' norms and dot products
+        abs(a0 * a0 + b0 * b0 + c0 * c0 - 1.0),
+        abs(a1 * a1 + b1 * b1 + c1 * c1 - 1.0),
+        abs(a2 * a2 + b2 * b2 + c2 * c2 - 1.0),
+        abs(a0 * a1 + b0 * b1 + c0 * c1),
+        abs(a0 * a2 + b0 * b2 + c0 * c2),
+        abs(a1 * a2 + b1 * b2 + c1 * c2),
+    )
     determinant = (a1 * b2 - a2 * b1) * c0 + (a2 * b0 - a0 * b2) * c1 + (a0 * b1 - a1 * b0) * c2
     if gram_error > _ROTATION_TOL or determinant < 0.0:
+        rotation = matrix[:3, :3]
         raise ValueError(f"{name} must have a rotation block (orthonormal, det +1), actual:\n{rotation}")
-    if matrix[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
+    if bottom != [0.0, 0.0, 0.0, 1.0]:
         raise ValueError(f"{name} bottom row must be (0, 0, 0, 1), actual value: {matrix[3]}")
     return matrix
 

@@ -137,8 +137,10 @@ def check_scores(scores: object, n_expected: int, name: str = "scores") -> NDArr
         raise ValueError(f"{name} must be numeric, actual value: {scores!r}") from error
     if array.shape != (n_expected,):
         raise ValueError(f"{name} must have shape ({n_expected},), actual shape: {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite, actual value: {array}")
-    if np.any(array < 0.0) or np.any(array > 1.0):
+    # two reductions for a valid reply (asked ~10 times a perception update): a NaN makes the
+    # minimum or the maximum NaN, and every comparison with NaN is False
+    if array.size and not (array.min() >= 0.0 and array.max() <= 1.0):
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"{name} must be finite, actual value: {array}")
         raise ValueError(f"{name} must lie in [0, 1], actual value: {array}")
     return array

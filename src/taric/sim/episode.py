@@ -43,6 +43,7 @@ never drives blind).
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections.abc import Callable
@@ -536,8 +537,10 @@ def _record(
     )
 
 
+@functools.lru_cache(maxsize=8)
 def _black(height: int, width: int) -> NDArray[np.uint8]:
-    """A read-only black (height, width, 3) image that costs no memory (a broadcast view)."""
+    """A read-only black (height, width, 3) image that costs no memory (a broadcast view), one per
+    size (``np.broadcast_to`` costs ~10 us, at every capture)."""
     return np.broadcast_to(np.zeros((1, 1, 3), dtype=np.uint8), (height, width, 3))
 
 

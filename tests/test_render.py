@@ -590,22 +590,3 @@ def test_skipping_blocks_that_cannot_fill_a_row_changes_no_pixel(scene: World) -
             x, y = getattr(ra, name), getattr(rb, name)
             for u in range(0, CAMERA.width, 7):
                 assert np.array_equal(x[ra.first[u] : ra.end[u]], y[rb.first[u] : rb.end[u]]), name
-
-
-@pytest.mark.parametrize("shape", [(16, 24), (13, 21), (1, 9), (8, 1)])
-def test_the_tiled_cell_layout_holds_every_cell_once(shape: tuple[int, int]) -> None:
-    """The renderer's tile-by-tile storage (``_tiled``) puts cell (row, col) at
-    ``_cell_index(row, col)``, every cell at its own index, for grids that are not whole tiles too;
-    the padding cells are zero."""
-    from taric.sim.render import TILE_SHIFT, _cell_index, _tiled
-
-    rows, cols = shape
-    values = np.arange(1, rows * cols + 1, dtype=np.int32).reshape(shape)
-    tiled = _tiled(values, TILE_SHIFT)
-    n_tile_cols = -(-cols >> TILE_SHIFT)
-    index = np.array([[_cell_index(r, c, TILE_SHIFT, n_tile_cols) for c in range(cols)] for r in range(rows)])
-    assert np.array_equal(tiled[index], values)
-    assert np.unique(index).size == rows * cols
-    size = 1 << TILE_SHIFT
-    assert tiled.size == -(-rows // size) * size * n_tile_cols * size
-    assert np.count_nonzero(tiled) == rows * cols

@@ -126,10 +126,6 @@ BLOCK_SHIFT = 4
 """Blocks of 2**BLOCK_SHIFT cells a side carry their tallest top: a column jumps over a block none of
 whose cells can fill a row (an exact bound: the image is the same). 16 cells was the fastest of
 8, 16 and 32 on benchmark views (``docs/decisions.md``)."""
-TILE_SHIFT = 3
-"""The renderer stores the cell arrays in tiles of 2**TILE_SHIFT cells a side, so that a ray's next
-cells, along x or y, are mostly in memory already fetched (row-major, a step along y is a cache
-miss); the layout changes nothing the march computes."""
 
 _POOL_SIZE = 8
 """Run buffers a renderer keeps for reuse (a frame in use holds one; ~10 MB each at 640 x 480)."""
@@ -266,19 +262,19 @@ class Renderer:
         if threads is not None and not (isinstance(threads, int) and 1 <= threads <= most):
             raise ValueError(f"threads must be None or an int in [1, {most}], actual value: {threads!r}")
         self.threads = threads
-        terrain = np.ascontiguousarray(world.terrain, dtype=np.uint8)
-        top_m = np.ascontiguousarray(world.top_m, dtype=np.float32)
-        object_id = np.ascontiguousarray(world.object_id, dtype=np.int32)
+        terrain = np.ascontiguousarray(world.terrain, dtype=np.uint8).ravel()
+        top_m = np.ascontiguousarray(world.top_m, dtype=np.float32).ravel()
+        object_id = np.ascontiguousarray(world.object_id, dtype=np.int32).ravel()
         _check_labels(world, terrain, top_m, object_id)
         rows, cols = (int(n) for n in world.shape)
         origin_x, origin_y = (float(value) for value in world.origin_m)
         max_top_m = float(top_m.max())
         cell_m = float(world.cell_m)
-        block_top_m = _block_maxima(top_m, BLOCK_SHIFT)
+        block_top_m = _block_maxima(top_m.reshape(rows, cols), BLOCK_SHIFT)
         self._grid = _Grid(
-            _tiled(terrain, TILE_SHIFT),
-            _tiled(top_m, TILE_SHIFT),
-            _tiled(object_id, TILE_SHIFT),
+            terrain,
+            top_m,
+            object_id,
             rows,
             cols,
             origin_x,
@@ -288,8 +284,6 @@ class Renderer:
             block_top_m.ravel(),
             BLOCK_SHIFT,
             block_top_m.shape[1],
-            TILE_SHIFT,
-            -(-cols >> TILE_SHIFT),
         )
         yn = (np.arange(camera.height) + 0.5 - camera.cy) / camera.fy
         self._tables = _Tables(
@@ -478,16 +472,6 @@ def _block_maxima(top_m: NDArray[np.float32], shift: int) -> NDArray[np.float32]
     return padded.reshape(n_rows, size, n_cols, size).max(axis=(1, 3))
 
 
-def _tiled(array: NDArray, shift: int) -> NDArray:
-    """``array`` (rows, cols) flattened tile by tile (``_cell_index``), padded to whole tiles."""
-    size = 1 << shift
-    rows, cols = array.shape
-    padded = np.zeros((-(-rows // size) * size, -(-cols // size) * size), dtype=array.dtype)
-    padded[:rows, :cols] = array
-    n_rows, n_cols = padded.shape[0] // size, padded.shape[1] // size
-    return np.ascontiguousarray(padded.reshape(n_rows, size, n_cols, size).transpose(0, 2, 1, 3)).ravel()
-
-
 def _sky_gradient(yn: NDArray[np.float64]) -> NDArray[np.uint8]:
     """(H, 3) sky colour per image row: horizon colour at and below the horizon, bluer above."""
     elevation = np.arctan(-yn)
@@ -508,8 +492,7 @@ def _haze_table(max_range_m: float) -> NDArray[np.float64]:
 
 
 class _Grid(NamedTuple):
-    """The world raster: the cell arrays flattened tile by tile (``_tiled``; cell (row, col) at
-    ``_cell_index(row, col, tile_shift, n_tile_cols)``), the block maxima row-major."""
+    """The world raster, flattened row-major (cell = row * n_cols + col)."""
 
     terrain: NDArray[np.uint8]
     top_m: NDArray[np.float32]
@@ -525,9 +508,6 @@ class _Grid(NamedTuple):
     """The tallest top of each block of ``2**block_shift`` x ``2**block_shift`` cells, row-major."""
     block_shift: int
     n_block_cols: int
-    tile_shift: int
-    """The cell arrays are stored in tiles of ``2**tile_shift`` x ``2**tile_shift`` cells (``_tiled``)."""
-    n_tile_cols: int
 
 
 class _View(NamedTuple):
@@ -632,7 +612,7 @@ def _render_runs_serial(grid, view, tables, out, first):
     base = 0
     for u in range(first.size):
         first[u] = base
-        out.sky_rows[u] = _march_column_inline(u, base, grid, view, tables, out)
+        out.sky_rows[u] = _march_column(u, base, grid, view, tables, out)
         base += out.run_count[u]
 
 
@@ -727,7 +707,7 @@ def _march_column(u, base, grid, view, tables, out):
             block = here
         next_face = _FACE_X if t_next_x < t_next_y else _FACE_Y
         r_out = max(min(min(t_next_x, t_next_y), t_end), r_in)  # max: a ray starting on a cell edge
-        cell = _cell_index(row, col, grid.tile_shift, grid.n_tile_cols)
+        cell = row * grid.n_cols + col
         drop = view.z - top_m[cell]
         # Division-free pre-test, a superset of the exact test in _first_row: can this column reach
         # above the y-buffer, at its nearer distance (top above the camera) or farther (below)?
@@ -778,11 +758,6 @@ def _march_column(u, base, grid, view, tables, out):
     if runs:
         out.run_count[u] = n_runs
     return ybuf
-
-
-_march_column_inline = numba.njit(cache=True, inline="always")(_march_column.py_func)
-"""``_march_column`` inlined into the serial loop: a call passes the four named tuples' arrays by
-value, a reference count taken and dropped on each, ~0.15 us a column (~15 % of a near-only view)."""
 
 
 @numba.njit(cache=True, inline="always")
@@ -922,14 +897,6 @@ def _steps_until(t_first, t_delta, n, most, t, inclusive):
     while j < most and _crossed(t_first + (n + j) * t_delta, t, inclusive):
         j += 1
     return j
-
-
-@numba.njit(cache=True, inline="always")
-def _cell_index(row, col, shift, n_tile_cols):
-    """The index of cell (row, col) in an array stored by ``_tiled``."""
-    mask = (1 << shift) - 1
-    tile = (row >> shift) * n_tile_cols + (col >> shift)
-    return (tile << (2 * shift)) + ((row & mask) << shift) + (col & mask)
 
 
 @numba.njit(cache=True, inline="always")

@@ -8,6 +8,7 @@ from taric.geometry import (
     PinholeCamera,
     camera_yaw,
     check_pose,
+    forward_camera_pose,
     invert_pose,
     make_pose,
     pose_from_xy_yaw,
@@ -206,3 +207,30 @@ def test_forward_camera_pose() -> None:
     np.testing.assert_allclose(cam[:3, 3], [2.0, 3.0, 0.8])
     assert camera_yaw(cam) == pytest.approx(0.5)
     np.testing.assert_allclose(cam[:3, 1], [0.0, 0.0, -1.0], atol=1e-12)  # optical y points down
+
+
+def test_wrap_angle_of_one_float_is_the_array_form_bit_for_bit() -> None:
+    """The scalar path (Python floats) and the array path (numpy) give the same float, signed zeros,
+    the ends of [-pi, pi) and non-finite inputs included."""
+    rng = np.random.default_rng(7)
+    values = np.concatenate(
+        [rng.normal(0.0, 10.0, 2000), rng.normal(0.0, 1e6, 200), [0.0, -0.0, math.pi, -math.pi, 2 * math.pi]]
+    )
+    array = wrap_angle(values)
+    for value, expected in zip(values.tolist(), array.tolist(), strict=True):
+        got = wrap_angle(value)
+        assert type(got) is float and -math.pi <= got < math.pi
+        assert got == expected and math.copysign(1.0, got) == math.copysign(1.0, expected)
+    with np.errstate(invalid="ignore"):
+        assert math.isnan(wrap_angle(math.inf)) and math.isnan(float(wrap_angle(np.array(math.inf))))
+
+
+def test_planar_and_camera_poses_by_known_answer() -> None:
+    pose = pose_from_xy_yaw(1.0, -2.0, math.pi / 2.0, 0.5)
+    np.testing.assert_allclose(pose, [[0, -1, 0, 1], [1, 0, 0, -2], [0, 0, 1, 0.5], [0, 0, 0, 1]], atol=1e-15)
+    assert pose.dtype == np.float64 and pose.flags.writeable
+    cam = forward_camera_pose(pose, 0.8)
+    np.testing.assert_allclose(cam[:3, 3], [1.0, -2.0, 1.3])
+    np.testing.assert_allclose(cam[:3, 2], [0.0, 1.0, 0.0], atol=1e-15)  # optical axis = base forward
+    cam[0, 0] = 5.0  # a fresh array: the cached base_from_cam is not touched
+    np.testing.assert_array_equal(forward_camera_pose(pose, 0.8), pose @ forward_camera_pose(np.eye(4), 0.8))

@@ -7,6 +7,7 @@ y down. Yaw is counter-clockwise from +x in radians. A pose is a 4x4 homogeneous
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import overload
@@ -38,6 +39,7 @@ BASE_FROM_OPTICAL: NDArray[np.float64] = np.array(
 BASE_FROM_OPTICAL.setflags(write=False)
 
 _ROTATION_TOL = 1e-6
+_TWO_PI = 2.0 * math.pi
 
 
 @overload
@@ -46,7 +48,9 @@ def wrap_angle(angle_rad: float) -> float: ...
 def wrap_angle(angle_rad: ArrayLike) -> NDArray[np.float64] | float: ...
 def wrap_angle(angle_rad: ArrayLike) -> NDArray[np.float64] | float:
     """Wrap angles to [-pi, pi)."""
-    wrapped = (np.asarray(angle_rad, dtype=np.float64) + math.pi) % (2.0 * math.pi) - math.pi
+    if type(angle_rad) is float:  # one Python float: float ``%`` is numpy's remainder, the same float
+        return (angle_rad + math.pi) % _TWO_PI - math.pi
+    wrapped = (np.asarray(angle_rad, dtype=np.float64) + math.pi) % _TWO_PI - math.pi
     return float(wrapped) if wrapped.ndim == 0 else wrapped
 
 
@@ -114,10 +118,10 @@ def yaw_to_rotation(yaw_rad: float) -> NDArray[np.float64]:
 
 def pose_from_xy_yaw(x_m: float, y_m: float, yaw_rad: float, z_m: float = 0.0) -> NDArray[np.float64]:
     """A planar ``world_from_base`` pose."""
-    pose = np.eye(4)
-    pose[:3, :3] = yaw_to_rotation(yaw_rad)
-    pose[:3, 3] = (x_m, y_m, z_m)
-    return pose
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array(
+        [[c, -s, 0.0, float(x_m)], [s, c, 0.0, float(y_m)], [0.0, 0.0, 1.0, float(z_m)], [0.0, 0.0, 0.0, 1.0]]
+    )
 
 
 def yaw_of(parent_from_child: ArrayLike) -> float:
@@ -245,10 +249,17 @@ def _as_rows(values: ArrayLike, n_cols: int, name: str) -> NDArray[np.float64]:
 
 def forward_camera_pose(world_from_base: ArrayLike, height_m: float) -> NDArray[np.float64]:
     """``world_from_cam`` of a level, forward-looking camera ``height_m`` above the base origin."""
-    base_from_cam = np.eye(4)
-    base_from_cam[:3, :3] = BASE_FROM_OPTICAL
-    base_from_cam[2, 3] = height_m
-    return np.asarray(world_from_base, dtype=np.float64) @ base_from_cam
+    return np.asarray(world_from_base, dtype=np.float64) @ _base_from_cam(float(height_m))
+
+
+@functools.lru_cache(maxsize=16)
+def _base_from_cam(height_m: float) -> NDArray[np.float64]:
+    """``base_from_cam`` of ``forward_camera_pose`` (read-only: shared by every call)."""
+    pose = np.eye(4)
+    pose[:3, :3] = BASE_FROM_OPTICAL
+    pose[2, 3] = height_m
+    pose.setflags(write=False)
+    return pose
 
 
 def relative_to_camera(yaw_rad: float, world_from_cam: ArrayLike) -> float:

@@ -665,7 +665,7 @@ def _march_column(u, base, grid, view, tables, out):
     n_x = n_y = 0
     t_next_x, t_next_y = t_first_x, t_first_y
     ybuf = height
-    slope_ca, t_stop = _thresholds(ybuf, view, grid.max_top_m, cos_a, t_end)
+    slope_ca, t_stop = _thresholds(ybuf, view, grid.max_top_m, cos_a, t_end, yn)
     r_in = t_start
     shift = grid.block_shift
     mask = (1 << shift) - 1
@@ -738,7 +738,7 @@ def _march_column(u, base, grid, view, tables, out):
                 ybuf = new_ybuf
                 if ybuf <= 0:
                     break
-                slope_ca, t_stop = _thresholds(ybuf, view, grid.max_top_m, cos_a, t_end)
+                slope_ca, t_stop = _thresholds(ybuf, view, grid.max_top_m, cos_a, t_end, yn)
         if r_out >= t_stop:
             break
         r_in = r_out
@@ -937,7 +937,9 @@ def _first_row(drop, r_in, r_out, view, cos_a, height):
     Row v sees it iff v + 0.5 >= min(row(top, r_in), row(top, r_out)),
     row(h, r) = cy - fy * (h - cam_z) / (r * cos(alpha))."""
     r_near = max(r_in, 1e-6)
-    yn_min = min(drop / (r_near * cos_a), drop / (max(r_out, r_near) * cos_a))
+    # the smaller of drop / (r cos_a) at the two ends, with one division: rounded products and
+    # quotients are monotone, so it is at the far end for a top below the camera, else the near
+    yn_min = drop / ((max(r_out, r_near) if drop >= 0.0 else r_near) * cos_a)
     v = view.cy + view.fy * yn_min - 0.5
     if v <= 0.0:
         return 0
@@ -947,13 +949,15 @@ def _first_row(drop, r_in, r_out, view, cos_a, height):
 
 
 @numba.njit(cache=True, inline="always")
-def _thresholds(ybuf, view, max_top_m, cos_a, t_end):
-    """(slope_ca, t_stop) for the y-buffer ``ybuf``.
+def _thresholds(ybuf, view, max_top_m, cos_a, t_end, yn):
+    """(slope_ca, t_stop) for the y-buffer ``ybuf`` (1 <= ybuf <= H).
 
     A cell whose top is ``drop`` below the camera can fill row ybuf - 1 iff
     drop / r <= slope_ca = (ybuf - 0.5 - cy) / fy * cos(alpha) at its nearer (drop < 0) or farther
-    (drop > 0) distance r. ``t_stop``: beyond it no cell (top <= max_top_m) can, so the column ends."""
-    slope_ca = (ybuf - 0.5 - view.cy) / view.fy * cos_a
+    (drop > 0) distance r; (ybuf - 0.5 - cy) / fy is ``yn[ybuf - 1]``, the same float (v + 0.5 is
+    exact), read instead of divided. ``t_stop``: beyond it no cell (top <= max_top_m) can, so the
+    column ends."""
+    slope_ca = yn[ybuf - 1] * cos_a
     drop = view.z - max_top_m
     if slope_ca >= 0.0:
         return slope_ca, t_end  # rows below the horizon: far flat ground can still fill them

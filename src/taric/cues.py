@@ -80,7 +80,7 @@ def _tile_boxes(box: tuple[float, float, float, float], rows: int, cols: int) ->
 def box_centers(boxes: ArrayLike) -> NDArray[np.float64]:
     """Centre pixels (N, 2) of boxes (N, 4)."""
     array = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-    return np.stack([(array[:, 0] + array[:, 2]) / 2.0, (array[:, 1] + array[:, 3]) / 2.0], axis=1)
+    return (array[:, :2] + array[:, 2:]) / 2.0
 
 
 def covering_box(boxes: ArrayLike) -> NDArray[np.float64]:

@@ -17,6 +17,7 @@ Decisions where the paper is silent:
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from collections.abc import Callable
@@ -49,6 +50,13 @@ def _check_fov(hfov_rad: float, n: int) -> None:
 def sector_edges_rad(hfov_rad: float, n: int) -> NDArray[np.float64]:
     """The n + 1 sector boundaries from +hfov/2 (left edge) down to -hfov/2 (right edge)."""
     _check_fov(hfov_rad, n)
+    return _sector_edges(float(hfov_rad), int(n)).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _sector_edges(hfov_rad: float, n: int) -> NDArray[np.float64]:
+    """``sector_edges_rad`` of checked arguments, memoised (``np.linspace`` costs ~10 us, and the
+    same camera's edges are asked for at every perception update); callers get a copy."""
     return np.linspace(hfov_rad / 2.0, -hfov_rad / 2.0, n + 1)
 
 

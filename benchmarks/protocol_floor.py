@@ -2,13 +2,14 @@
 
     python benchmarks/protocol_floor.py [--run DIR] [--poses 24] [--minutes 60] [--cores 2]
 
-The full protocol is 6000 units (2 scenes x 100 episodes x 3 seeds x 10 methods, 3000 per scene).
+The full protocol is 8400 units (2 scenes x 100 episodes x 3 seeds x the 14 methods of
+``taric.policies.METHODS``, 4200 per scene).
 Each unit makes one perception update (a rendered frame, ``SimPerception``, then ~3 guidance and ~29
 control steps) every ~2.9 s of simulated time (the 2.8 s period with its jitter), and most units run
 to their time budget. The mean number of updates per unit of each scene is read from a run folder's
 ``episodes.jsonl`` (``--run``; a finished or partial run, whose ``run.json`` and episode sets also
 give the camera, range, platform, scenes and start views), else it is the mean over the 6000 units
-of our full run (2026-12-16): Wild 1052, Suburban 558.
+of our full run of 2026-12-16 (10 methods, under the oracle stop): Wild 1052, Suburban 558.
 
 The script times, with ``Renderer(threads=1)`` (what each benchmark worker uses) at the paper's
 640 x 480, on the start views of the first ``--poses`` episodes of each scene's benchmark set (the
@@ -51,10 +52,11 @@ import taric.sim.render as render_module
 from taric.eval.episode_sets import make_episode_set
 from taric.eval.runner import BenchmarkConfig, config_from_run, run_episode_set
 from taric.geometry import pose_from_xy_yaw
+from taric.policies import METHODS
 from taric.sim.episode import camera_from_base_pose
 from taric.sim.world import World
 
-UNITS_PER_SCENE = 100 * 3 * 10
+UNITS_PER_SCENE = 100 * 3 * len(METHODS)
 DEFAULT_UPDATES = {"wild": 1052.0, "suburban": 558.0}
 
 

@@ -18,6 +18,10 @@ is called:
 * **checks**: the stop rule and the step record (ground-truth visibility, distances);
 * **other**: the rest of ``run_episode`` (the loop itself, commands).
 
+A unit's preparation (``prepare_unit``: its perception, policy and random streams) is timed apart
+and printed per unit; a reference's ground-truth route field is built at its first capture, so it
+counts as perception (about 1.2 s a unit, once).
+
 Each part's time is divided by the units' perception updates (ms per update); the parts add up to
 the units' wall time within the timers' own overhead (a few microseconds per call). The figure to
 compare with issue targets is the total, one process, on a quiet machine.
@@ -101,10 +105,12 @@ def measure(config: BenchmarkConfig) -> dict:
         world = config.scene.load(scene)
         episodes = make_episode_set(world, config.platform, n, config.episode_set).episodes
         before = Counter(timers.seconds)
-        updates, wall = 0, 0.0
+        updates, wall, setup = 0, 0.0, 0.0
         for method in config.methods:
             for episode in episodes:
+                start = time.perf_counter()
                 unit = prepare_unit(Task(config, method, 0, episode))
+                setup += time.perf_counter() - start
                 policy = unit.policy
                 policy.perceive = timers.timed("perception", policy.perceive)  # type: ignore[method-assign]
                 policy.update = timers.timed("policy", policy.update)  # type: ignore[method-assign]
@@ -115,7 +121,13 @@ def measure(config: BenchmarkConfig) -> dict:
                 updates += result.perception_updates
         spent = {part: timers.seconds[part] - before[part] for part in PARTS[:-1]}
         spent["other"] = wall - sum(spent.values())
-        out[scene] = {"updates": updates, "units": n * len(config.methods), "wall_s": wall, **spent}
+        out[scene] = {
+            "updates": updates,
+            "units": n * len(config.methods),
+            "wall_s": wall,
+            "setup_s": setup,
+            **spent,
+        }
     return out
 
 
@@ -127,6 +139,11 @@ def report(costs: dict) -> None:
         cells = " | ".join(f"{v:.2f}" for v in per)
         print(f"| {scene} | {c['units']} | {c['updates']} | {cells} | {sum(per):.2f} |")
     print("(ms of one process per perception update)")
+    for scene, c in costs.items():
+        print(
+            f"{scene}: preparing a unit (prepare_unit: perception, policy, streams; not in the table) "
+            f"{1e3 * c['setup_s'] / max(c['units'], 1):.0f} ms"
+        )
 
 
 def project(costs: dict, run_dir: Path, speedup: float) -> None:

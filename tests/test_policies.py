@@ -134,6 +134,8 @@ def test_taric_without_its_additions_differs_from_taric_only_by_the_evidence_flo
         "taric-no-additions", ScriptedPerception(), platform="scout_mini", rng=np.random.default_rng(0)
     )
     assert taric.config.gate.evidence_floor is not None and bare.config.gate.evidence_floor is None
+    floor = build("taric+floor", ScriptedPerception(), platform="scout_mini", rng=np.random.default_rng(0))
+    assert floor.config == taric.config  # the floor is the default: the variant is kept for old runs
     assert bare.config == dataclasses.replace(
         taric.config, gate=dataclasses.replace(taric.config.gate, evidence_floor=None)
     )

@@ -92,8 +92,10 @@ VARIANTS: dict[str, str] = {
 the paper's method with one addition, ``taric+<addition>`` the project's with one, ``+all`` with
 every one, and ``taric-no-additions`` the project's with none (without the evidence floor that
 ``taric`` has on by default: the floor's confirmation on the full protocol); the
-``TaricConfig.ablation`` each runs. Valid for ``taric benchmark --methods`` (the
-"beyond the paper" table), not in ``METHODS``, so that the default protocol stays the paper's."""
+``TaricConfig.ablation`` each runs. Since the floor became the default, ``taric+floor`` is the same
+config as ``taric``; it stays for the runs archived before (``docs/results/taric-beyond-*``).
+Valid for ``taric benchmark --methods`` (the "beyond the paper" table), not in ``METHODS``, so that
+the default protocol stays the paper's."""
 
 REFERENCES: tuple[str, ...] = ("oracle-route", "taric-oracle-exploration")
 """The reference methods, which use the ground truth (``taric.policies.reference``), in table order."""

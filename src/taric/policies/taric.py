@@ -3,7 +3,8 @@
 ``taric`` is the full system with the project's defaults (robust memory bootstrap, fine focus
 pixel, the gate's evidence floor); ``taric-paper`` the paper's method (its exact memory bootstrap,
 every addition beyond the paper off: ``TaricConfig.ablation("paper_bootstrap")``); the
-``VARIANTS`` of ``taric.policies`` either with additions beyond the paper (``taric.config.ADDITIONS``);
+``VARIANTS`` of ``taric.policies`` either of them with additions beyond the paper switched on or
+off (``taric.config.ADDITIONS``);
 ``taric-no-cue-extraction``, ``taric-2d-memory`` and ``taric-no-grounding`` the paper's ablations
 through the core config switches (``TaricConfig.ablation``). The navigator is the reference
 implementation; this class only adapts it to the ``Policy`` interface.

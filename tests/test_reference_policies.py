@@ -369,3 +369,22 @@ def test_the_runner_gives_the_ground_truth_to_the_references_only(world, monkeyp
         truth = {"world", "goal_index"} & given[name]
         assert truth == ({"world", "goal_index"} if name in REFERENCES else set()), name
     assert given["taric"] == {"platform", "rng"}
+
+
+def test_the_route_field_cache_keeps_every_goal_of_two_scenes_and_evicts_the_least_recent() -> None:
+    from collections import OrderedDict
+
+    from taric.policies import reference
+
+    # the protocol cycles through 2 scenes x 3 goals, episode by episode: every field must stay
+    assert reference._FIELD_CACHE_SIZE >= 6
+    cache: OrderedDict = OrderedDict()
+    builds: list[int] = []
+
+    def build(key: int):
+        return lambda: builds.append(key) or f"field {key}"
+
+    for key in [0, 1, 2, 0, 3]:
+        assert reference._cached(cache, (key,), build(key), 3) == f"field {key}"
+    assert builds == [0, 1, 2, 3]  # 0 was a hit
+    assert list(cache) == [(2,), (0,), (3,)]  # 1 was the least recently used

@@ -113,7 +113,13 @@ _CLEAR_SKIP_M = 0.75
 one that conservative downsampling excluded (a robot brushing an edge)."""
 _STOP_AT_END_M = 0.3
 _PROJECTION_WINDOW_M = 10.0
-_CACHE_SIZE = 2
+_GRID_CACHE_SIZE = 2
+"""Coarse grids kept per process: one per (scene, platform); a benchmark runs two scenes."""
+_FIELD_CACHE_SIZE = 12
+"""Route fields kept per process (about 16 MB each: 1.6 M cells of 1 m). A generated scene has 3
+goals, so the protocol's 2 scenes need 6 fields; a cache of 2 missed at almost every reference
+unit (the units run episode by episode, cycling through the goals) and rebuilt a field each time
+(~1.2 s of MCP). 12 leaves room for a second end tier per goal."""
 
 
 # -- the ground-truth route field -----------------------------------------------------------------
@@ -224,11 +230,12 @@ _GRIDS: OrderedDict[tuple, routes._Grid] = OrderedDict()
 _FIELDS: OrderedDict[tuple, RouteField] = OrderedDict()
 
 
-def _cached(cache: OrderedDict, key: tuple, build):
+def _cached(cache: OrderedDict, key: tuple, build, size: int):
+    """``cache[key]``, built by ``build()`` on a miss; the least recently used beyond ``size`` go."""
     value = cache.get(key)
     if value is None:
         value = cache[key] = build()
-        while len(cache) > _CACHE_SIZE:
+        while len(cache) > size:
             cache.popitem(last=False)
     else:
         cache.move_to_end(key)
@@ -428,7 +435,10 @@ class RouteOracle:
     def grid(self) -> routes._Grid:
         key = (self.world, self.platform, self.resolution_m)
         return _cached(
-            _GRIDS, key, lambda: routes._grid(self.world, self.platform, self.resolution_m, unit_cost=False)
+            _GRIDS,
+            key,
+            lambda: routes._grid(self.world, self.platform, self.resolution_m, unit_cost=False),
+            _GRID_CACHE_SIZE,
         )
 
     def field_for(self, start_xy: ArrayLike, camera_height_m: float) -> RouteField | None:
@@ -445,7 +455,7 @@ class RouteOracle:
         for i, ends in enumerate(tiers):
             key = (self.world, self.platform, self.resolution_m, self.goal_index, self.goal_radius_m,
                    self.arrive_margin_m, height, i)  # fmt: skip
-            field = _cached(_FIELDS, key, lambda ends=ends: RouteField.build(grid, ends))
+            field = _cached(_FIELDS, key, lambda ends=ends: RouteField.build(grid, ends), _FIELD_CACHE_SIZE)
             if field.snap(start_xy) is not None:
                 break
         self.field = field

@@ -376,7 +376,8 @@ def test_the_route_field_cache_keeps_every_goal_of_two_scenes_and_evicts_the_lea
 
     from taric.policies import reference
 
-    # the protocol cycles through 2 scenes x 3 goals, episode by episode: every field must stay
+    # the protocol cycles through 2 scenes x 3 goals (three POIs a scene: tests/test_scenes.py),
+    # episode by episode: every field must stay
     assert reference._FIELD_CACHE_SIZE >= 6
     cache: OrderedDict = OrderedDict()
     builds: list[int] = []

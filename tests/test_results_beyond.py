@@ -17,6 +17,7 @@ import json
 import tarfile
 from pathlib import Path
 
+from readme_text import readme_section
 from taric.eval.report import aggregate, beyond_table, paired_table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,12 +47,6 @@ def _read(archive: tarfile.TarFile, run: str) -> tuple[list[dict], dict]:
     return records, json.load(meta)
 
 
-def _section(title: str) -> str:
-    readme = (ROOT / "README.md").read_text()
-    section = readme[readme.index(title) :]
-    return section[: section.index("\n### ", 10)]
-
-
 def test_readme_beyond_tables_are_remade_from_the_archived_records():
     with tarfile.open(ARCHIVE) as archive:
         beyond1, run1 = _read(archive, "beyond1")
@@ -66,7 +61,7 @@ def test_readme_beyond_tables_are_remade_from_the_archived_records():
     assert (len(beyond1), len(beyond2), len(drift), len(drift_floor)) == (540, 420, 300, 60)
     records = beyond1 + beyond2
     assert all(r["seed"] == 0 and r["stop_rule"] == "self" for r in records + drift + drift_floor)
-    section = _section("### Beyond the paper")
+    section = readme_section("### Beyond the paper")
     table = beyond_table(aggregate(records, n_episodes=30), records, SCENES)
     assert table.strip() in section, "README's beyond-the-paper table differs from the archived runs'"
     paired = paired_table(

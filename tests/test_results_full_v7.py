@@ -14,6 +14,7 @@ import math
 import tarfile
 from pathlib import Path
 
+from readme_text import readme_section
 from taric.eval.report import aggregate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,9 +59,7 @@ def _archive() -> tuple[list[dict], dict, list[str]]:
 
 
 def _table() -> list[list[str]]:
-    readme = (ROOT / "README.md").read_text()
-    section = readme[readme.index(TITLE) :]
-    section = section[: section.index("\n### ", 10)]
+    section = readme_section(TITLE)
     start = section.index("| method | Wild SR |")
     rows = []
     for line in section[start:].splitlines()[2:]:

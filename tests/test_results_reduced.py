@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+from readme_text import readme_section
+
 ROOT = Path(__file__).resolve().parents[1]
 ARCHIVE = ROOT / "docs" / "results" / "taric-reduced-v7-2026-12-19.tar.gz"
 PROFILES = ("qwen3-vl-4b", "gpt-4o", "harsh")
@@ -45,9 +47,7 @@ def success_rates() -> dict[tuple[str, str, str], float]:
 
 
 def readme_rows() -> dict[str, list[str]]:
-    text = (ROOT / "README.md").read_text()
-    section = text[text.index("### Reduced protocol on the new task") :]
-    section = section[: section.index("\n### ", 10)]
+    section = readme_section("### Reduced protocol on the new task")
     rows = {}
     for line in section.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]

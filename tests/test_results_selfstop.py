@@ -12,6 +12,7 @@ import json
 import tarfile
 from pathlib import Path
 
+from readme_text import readme_section
 from taric.eval.report import aggregate, main_table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,9 +32,7 @@ def test_readme_self_stop_table_is_remade_from_the_archived_records():
     assert len(records) == 660 and {r["stop_rule"] for r in records} == {"self"}
     assert all(r["seed"] == 0 and r["platform"] == "scout_mini" for r in records)
     markdown, _ = main_table(aggregate(records, n_episodes=30), ["wild", "suburban"])
-    readme = (ROOT / "README.md").read_text()
-    section = readme[readme.index("### Self-stop and the rebuilt baselines") :]
-    section = section[: section.index("\n### ", 10)]
+    section = readme_section("### Self-stop and the rebuilt baselines")
     assert markdown.strip() in section, "README's self-stop table differs from the archived run's"
     # a self-stop success is an oracle-stop success of the same trajectory, never the other way
     assert all(r["oracle_success"] for r in records if r["success"])

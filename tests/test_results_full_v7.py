@@ -2,9 +2,10 @@
 
 The archive, docs/results/in-progress/taric-full-v7.tar.gz, holds the run folder of the full
 protocol as far as it has gone (run.json, the episode sets, episodes.jsonl, timings.jsonl; no
-scene cache). The README's seed-0 table adds the paper's Table I beside ours; the columns that are
-ours are re-made here from the records alone, and the archive is checked to be a resumable run of
-the protocol's settings (generator v7, the default profile, self-stop, 15 methods, 100 episodes).
+scene cache). The README's interim table (seeds 0 and 1) adds the paper's Table I beside ours;
+the columns that are ours are re-made here from the records alone, and the archive is checked to
+be a resumable run of the protocol's settings (generator v7, the default profile, self-stop, 15
+methods, 100 episodes).
 """
 
 from __future__ import annotations
@@ -21,6 +22,9 @@ ROOT = Path(__file__).resolve().parents[1]
 ARCHIVE = ROOT / "docs" / "results" / "in-progress" / "taric-full-v7.tar.gz"
 RUN = "full-v7"
 TITLE = "### The full protocol on the new task"
+SEEDS = (0, 1)
+"""The complete seeds the README's interim table is made of (one seed: the mean alone; more: the
+mean +- the sample std over them, as ``taric report`` writes them)."""
 ROWS = {  # the README's first column -> the method
     "navillm-style": "navillm-style",
     "streamvln-style": "streamvln-style",
@@ -83,20 +87,24 @@ def test_the_archive_is_a_resumable_run_of_the_protocol():
     assert len(keys) == len(set(keys)), "a unit is recorded twice"
 
 
-def test_readme_seed_0_table_is_remade_from_the_archived_records():
+def _cell(mean_std: tuple[float, float], scale: float, digits: int) -> str:
+    mean, std = mean_std
+    if math.isnan(mean):  # CFSR of a reference that has no cue-free phase
+        return "-"
+    if len(SEEDS) == 1:
+        return f"{mean * scale:.{digits}f}"
+    return f"{mean * scale:.{digits}f} ± {std * scale:.{digits}f}"
+
+
+def test_readme_interim_table_is_remade_from_the_archived_records():
     records, _, _ = _archive()
-    seed0 = [r for r in records if r["seed"] == 0]
-    table = aggregate(seed0, n_episodes=100)
+    table = aggregate([r for r in records if r["seed"] in SEEDS], n_episodes=100)
     rows = _table()
     assert [row[0] for row in rows] == list(ROWS)
     for row in rows:
         method = ROWS[row[0]]
         for column, scene, metric, scale, digits in COLUMNS:
-            cell = row[column]
             entry = table[(scene, method)]
-            assert entry["seeds"] == 1 and entry["missing"] == 0
-            value = entry[metric][0]
-            if math.isnan(value):  # CFSR of a reference that has no cue-free phase
-                assert cell == "-", (row[0], scene, metric, cell)
-            else:
-                assert cell == f"{value * scale:.{digits}f}", (row[0], scene, metric, cell, value)
+            assert entry["seeds"] == len(SEEDS) and entry["missing"] == 0, (method, scene, entry["seeds"])
+            expected = _cell(entry[metric], scale, digits)
+            assert row[column] == expected, (row[0], scene, metric, row[column], expected)

@@ -11,20 +11,19 @@ methods, 100 episodes).
 from __future__ import annotations
 
 import json
-import math
 import tarfile
 from pathlib import Path
 
 from readme_text import readme_section
-from taric.eval.report import aggregate
+from taric.eval.report import aggregate, format_cell
 
 ROOT = Path(__file__).resolve().parents[1]
 ARCHIVE = ROOT / "docs" / "results" / "in-progress" / "taric-full-v7.tar.gz"
 RUN = "full-v7"
 TITLE = "### The full protocol on the new task"
 SEEDS = (0, 1)
-"""The complete seeds the README's interim table is made of (one seed: the mean alone; more: the
-mean +- the sample std over them, as ``taric report`` writes them)."""
+"""The complete seeds the README's interim table is made of (cells as ``taric report`` writes
+them: the mean, and +- the sample std over the seeds when there are several)."""
 ROWS = {  # the README's first column -> the method
     "navillm-style": "navillm-style",
     "streamvln-style": "streamvln-style",
@@ -42,13 +41,13 @@ ROWS = {  # the README's first column -> the method
     "oracle-route (reference)": "oracle-route",
     "taric-oracle-exploration (reference)": "taric-oracle-exploration",
 }
-# README columns that are ours: (column index, scene, metric, scale, digits)
+# README columns that are ours: (column index, scene, metric)
 COLUMNS = [
-    (1, "wild", "sr", 100.0, 1),
-    (2, "wild", "sr_oracle", 100.0, 1),
-    (3, "wild", "spl", 1.0, 2),
-    (4, "wild", "cfsr@50", 100.0, 1),
-    (6, "suburban", "sr", 100.0, 1),
+    (1, "wild", "sr"),
+    (2, "wild", "sr_oracle"),
+    (3, "wild", "spl"),
+    (4, "wild", "cfsr@50"),
+    (6, "suburban", "sr"),
 ]
 
 
@@ -87,15 +86,6 @@ def test_the_archive_is_a_resumable_run_of_the_protocol():
     assert len(keys) == len(set(keys)), "a unit is recorded twice"
 
 
-def _cell(mean_std: tuple[float, float], scale: float, digits: int) -> str:
-    mean, std = mean_std
-    if math.isnan(mean):  # CFSR of a reference that has no cue-free phase
-        return "-"
-    if len(SEEDS) == 1:
-        return f"{mean * scale:.{digits}f}"
-    return f"{mean * scale:.{digits}f} ± {std * scale:.{digits}f}"
-
-
 def test_readme_interim_table_is_remade_from_the_archived_records():
     records, _, _ = _archive()
     table = aggregate([r for r in records if r["seed"] in SEEDS], n_episodes=100)
@@ -103,8 +93,8 @@ def test_readme_interim_table_is_remade_from_the_archived_records():
     assert [row[0] for row in rows] == list(ROWS)
     for row in rows:
         method = ROWS[row[0]]
-        for column, scene, metric, scale, digits in COLUMNS:
+        for column, scene, metric in COLUMNS:
             entry = table[(scene, method)]
             assert entry["seeds"] == len(SEEDS) and entry["missing"] == 0, (method, scene, entry["seeds"])
-            expected = _cell(entry[metric], scale, digits)
+            expected = format_cell(metric, entry[metric])  # "-": CFSR of a reference with no cue-free phase
             assert row[column] == expected, (row[0], scene, metric, row[column], expected)

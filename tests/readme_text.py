@@ -12,3 +12,15 @@ def readme_section(title: str) -> str:
     text = README.read_text()
     section = text[text.index(title) :]
     return section[: section.index("\n### ", 10)]
+
+
+def readme_table(title: str, header: str) -> list[list[str]]:
+    """The body rows (cells stripped) of the first table in section ``title`` whose header row starts
+    with ``header``."""
+    section = readme_section(title)
+    rows = []
+    for line in section[section.index(header) :].splitlines()[2:]:
+        if not line.startswith("|"):
+            break
+        rows.append([cell.strip() for cell in line.strip("|").split("|")])
+    return rows

@@ -10,6 +10,7 @@ profile, self-stop, 15 methods, 3 seeds of 100 episodes).
 
 from __future__ import annotations
 
+import functools
 import json
 import tarfile
 from pathlib import Path
@@ -51,7 +52,9 @@ COLUMNS = [
 ]
 
 
+@functools.cache
 def _archive() -> tuple[list[dict], dict, list[str]]:
+    """(records, run.json, member names) of the archive, read once for the module's tests."""
     with tarfile.open(ARCHIVE) as archive:
         names = archive.getnames()
         lines = archive.extractfile(f"{RUN}/episodes.jsonl")

@@ -3,9 +3,9 @@
 The reduced protocol of issue 13 (30 episodes per scene, run seed 0) ran at the other profiles on
 the episode sets of the full protocol on scenes v7; its run folders (run.json, the episode sets,
 episodes.jsonl, timings.jsonl), one per profile of PROFILES after the first, are archived in
-ARCHIVE. The ``qwen3-vl-4b``
-column is the full protocol's own units on the same episodes (run seed 0, episodes 0-29), read
-from the full run's archive: the same units, so they are not run twice. Every SR of the README's
+ARCHIVE. The ``qwen3-vl-4b`` column is the full protocol's own units on the same episodes (run
+seed 0, episodes 0-29), read from the full run's archive: the same units, so they are not run
+twice. Every SR of the README's
 table and the Kendall tau it gives between the profiles' Wild orders are re-made here.
 """
 

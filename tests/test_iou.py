@@ -8,12 +8,15 @@ import pytest
 from taric.eval.iou import (
     ORACLE,
     IoUConfig,
+    IoUResult,
     evaluate_backends,
     ground_truth_mask,
     iou,
+    iou_platform_table,
     iou_table,
     near_field_region,
     oracle_traversable,
+    pool,
     sample_views,
     sector_mask,
 )
@@ -133,6 +136,40 @@ def test_table_lists_every_backend_per_scene(monkeypatch):
     assert "| sector oracle | 1.00 | 1.00 |" in markdown
     assert "| all | 0.50 | 0.50 |" in markdown
     assert r"\begin{tabular}" in latex and "all & 0.50 & 0.50" in latex
+
+
+def test_pooling_sums_pixels_not_ious():
+    a = IoUResult(intersection_px=10, union_px=10, view_iou=(1.0,), failures=0, latency_s=(0.1,))
+    b = IoUResult(intersection_px=10, union_px=90, view_iou=(1 / 9, math.nan), failures=2, latency_s=(0.2,))
+    both = pool([a, b])
+    assert both.iou == pytest.approx(20 / 100)  # not the mean of 1 and 1/9
+    assert both.view_iou[:2] == (1.0, 1 / 9) and math.isnan(both.view_iou[2])
+    assert both.failures == 2 and both.latency_s == (0.1, 0.2)
+    assert pool([a]) == a
+    with pytest.raises(ValueError, match="at least one"):
+        pool([])
+
+
+def test_platform_table_has_each_platform_and_both_pooled():
+    def result(i, u):
+        return IoUResult(intersection_px=i, union_px=u, view_iou=(i / u if u else math.nan,))
+
+    results = {
+        "wild": {"scout_mini": {"m": result(1, 4)}, "go1": {"m": result(3, 4)}},
+        "suburban": {"scout_mini": {"m": result(1, 2), "x": result(1, 1)}, "go1": {"m": result(0, 0)}},
+    }
+    markdown, latex = iou_platform_table(results, {"scout_mini": 0.7, "go1": 0.5})
+    header, rule, *rows = markdown.splitlines()
+    assert header == (
+        "| Backend | wild, scout_mini (tau 0.7) | wild, go1 (tau 0.5) | wild, both platforms | "
+        "suburban, scout_mini (tau 0.7) | suburban, go1 (tau 0.5) | suburban, both platforms |"
+    )
+    assert rule.count("---") == 7
+    # "both" pools pixels (4 of 8); a go1 union of 0 is no number; a backend on one platform only
+    # has no pooled cell
+    assert rows == ["| m | 0.25 | 0.75 | 0.50 | 0.50 | - | 0.50 |", "| x | - | - | - | 1.00 | - | - |"]
+    assert r"\begin{tabular}{lcccccc}" in latex and "m & 0.25 & 0.75 & 0.50" in latex
+    assert "scout\\_mini" in latex
 
 
 @pytest.fixture(scope="module")

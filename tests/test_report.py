@@ -276,6 +276,17 @@ def test_report_of_a_real_run(run_dir, tmp_path):
     iou = summary["iou"]["wild"]
     assert set(iou) == {"sector oracle", "SimPerception (qwen3-vl-4b)"}
     assert 0.0 <= iou["sector oracle"]["iou"] <= 1.0
+    # every platform on its own views, the run's platform the same as the table above, and both
+    # pooled by pixels: between the two
+    by_platform = summary["iou_by_platform"]["wild"]
+    assert set(by_platform) == {"scout_mini", "go1", "both"}
+    for name in iou:
+        assert by_platform["scout_mini"][name] == iou[name]
+        values = sorted(by_platform[p][name]["iou"] for p in ("scout_mini", "go1"))
+        assert values[0] <= by_platform["both"][name]["iou"] <= values[1]
+    wide = (tmp_path / "table_iou_platforms.md").read_text()
+    assert "| wild, scout_mini (tau 0.7) | wild, go1 (tau 0.5) | wild, both platforms |" in wide
+    assert {"table_iou_platforms.md", "table_iou_platforms.tex"} <= names
     # the task: the episode set's mix of starts and the perception profile, as recorded
     task = summary["task"]["wild/scout_mini"]
     episodes = run_episode_set(run_dir, "wild", "scout_mini").head(2)

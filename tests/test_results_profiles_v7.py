@@ -27,8 +27,8 @@ ROOT = Path(__file__).resolve().parents[1]
 ARCHIVE = ROOT / "docs" / "results" / "taric-profiles-v7-2026-12-24.tar.gz"
 FULL_ARCHIVE = full_v7.ARCHIVE
 TITLE = "### The methods' order at the other perception profiles"
-PROFILES = ("qwen3-vl-4b", "gpt-4o")
-"""The README's columns per scene (the ``harsh`` run is still in progress)."""
+PROFILES = ("qwen3-vl-4b", "gpt-4o", "harsh")
+"""The README's columns per scene."""
 EPISODES = 30
 ROWS = {
     label: method

@@ -51,9 +51,11 @@ __all__ = [
     "evaluate_backends",
     "ground_truth_mask",
     "iou",
+    "iou_platform_table",
     "iou_table",
     "near_field_region",
     "oracle_traversable",
+    "pool",
     "sample_views",
     "sector_mask",
 ]
@@ -277,6 +279,67 @@ def evaluate_backend(
         oracle=False,
         renderer=renderer,
     )["backend"]
+
+
+def pool(results: Sequence[IoUResult]) -> IoUResult:
+    """One result of several view sets: pixel counts summed, views, failures and latencies joined."""
+    if not results:
+        raise ValueError("results must hold at least one IoUResult, actual value: []")
+    return IoUResult(
+        intersection_px=sum(r.intersection_px for r in results),
+        union_px=sum(r.union_px for r in results),
+        view_iou=tuple(v for r in results for v in r.view_iou),
+        failures=sum(r.failures for r in results),
+        latency_s=tuple(t for r in results for t in r.latency_s),
+    )
+
+
+def iou_platform_table(
+    results: Mapping[str, Mapping[str, Mapping[str, IoUResult]]], tau: Mapping[str, float]
+) -> tuple[str, str]:
+    """(Markdown, LaTeX) of the pooled IoU per scene, platform and both platforms pooled.
+
+    ``results`` is ``{scene: {platform: {backend: result}}}``, each platform on its own views at its
+    own ``tau[platform]``; the "both" column pools the pixels of every platform's views (``pool``).
+    The paper's Table II names the Wild scene but no platform, so a report shows every one.
+    """
+    scenes = list(results)
+    columns: list[tuple[str, str | None]] = [
+        (s, p) for s in scenes for p in [*results[s], None]
+    ]  # per scene: each platform, then both
+    backends = list(
+        dict.fromkeys(name for s in scenes for by_backend in results[s].values() for name in by_backend)
+    )
+
+    def cell(scene: str, platform: str | None, name: str) -> str:
+        found = [r[name] for p, r in results[scene].items() if name in r and platform in (None, p)]
+        if not found or (platform is None and len(found) < len(results[scene])):
+            return "-"
+        value = pool(found).iou
+        return "-" if math.isnan(value) else f"{value:.2f}"
+
+    def title(scene: str, platform: str | None) -> str:
+        return (
+            f"{scene}, both platforms" if platform is None else f"{scene}, {platform} (tau {tau[platform]})"
+        )
+
+    def cells(name: str) -> list[str]:
+        return [cell(scene, platform, name) for scene, platform in columns]
+
+    titles = [title(scene, platform) for scene, platform in columns]
+    header = "| Backend | " + " | ".join(titles) + " |"
+    rows = [f"| {name} | " + " | ".join(cells(name)) + " |" for name in backends]
+    markdown = "\n".join([header, "|---|" + "---|" * len(columns), *rows]) + "\n"
+    latex = [
+        r"\begin{tabular}{l" + "c" * len(columns) + "}",
+        r"\toprule",
+        "Backend & " + " & ".join(_latex(t) for t in titles) + r" \\",
+        r"\midrule",
+        *[f"{_latex(name)} & " + " & ".join(cells(name)) + r" \\" for name in backends],
+        r"\bottomrule",
+        r"\end{tabular}",
+    ]
+    return markdown, "\n".join(latex) + "\n"
 
 
 def iou_table(results: Mapping[str, Mapping[str, IoUResult]]) -> tuple[str, str]:

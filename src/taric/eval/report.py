@@ -10,7 +10,10 @@ Writes into ``DIR/report`` (or ``out_dir``):
   (the goal in the start view by ground truth, ``taric.sim.episodes``), the simulated perception's
   profile and fingerprint (or the VLM) and the scene generator version; also printed;
 * ``table_iou.md`` / ``.tex``: traversability IoU per perception backend (``taric.eval.iou``; the
-  simulated one at the run's profile);
+  simulated one at the run's profile) on the run's platform, with the median call latency;
+* ``table_iou_platforms.md`` / ``.tex``: the same backends' IoU on each platform (its own views at
+  its own tau_trav) and on both pooled: the paper's Table II names the Wild scene but not the
+  platform, and the profiles are calibrated to it on both pooled (``taric.sim.perception``);
 * ``table_diagnostics.md``: why units end as they do, pooled over seeds and episodes per (scene,
   method): the share of each termination, the median net progress towards the goal
   (``net_progress``), and the goal-mode guidance steps against those with the goal visible in
@@ -857,7 +860,14 @@ def _iou(
     config: BenchmarkConfig, scenes, n_views: int, extra: Mapping[str, Perception], out: ReportOutput
 ) -> dict:
     from taric.config import PLATFORM_TAU_TRAV
-    from taric.eval.iou import IoUConfig, evaluate_backends, iou_table, sample_views
+    from taric.eval.iou import (
+        IoUConfig,
+        evaluate_backends,
+        iou_platform_table,
+        iou_table,
+        pool,
+        sample_views,
+    )
     from taric.sim.perception import DEFAULT_PROFILE, SimPerception, SimPerceptionConfig
     from taric.sim.streams import rng_for
 
@@ -871,30 +881,49 @@ def _iou(
         max_range_m=e.max_range_m,
     )
     tau = PLATFORM_TAU_TRAV[config.platform]
-    results = {}
+    platforms = [config.platform] + [p for p in PLATFORM_TAU_TRAV if p != config.platform]
+    # {scene: {platform: {backend: result}}}; each platform on its own views, the same seeds
+    by_platform: dict[str, dict[str, dict]] = {}
     for scene in scenes:
         world = _world(config, scene)
-        views = sample_views(world, config.platform, n_views, rng_for(0, 0, f"iou-{scene}"), iou_config)
-        backends: dict[str, Perception] = {
-            f"SimPerception ({profile})": SimPerception(
-                world, rng_for(0, 0, "iou-perception"), SimPerceptionConfig.profile(profile)
-            ),
-            **extra,
-        }
-        results[scene] = evaluate_backends(backends, world, views, tau_trav=tau, config=iou_config)
+        by_platform[scene] = {}
+        for platform in platforms:
+            views = sample_views(world, platform, n_views, rng_for(0, 0, f"iou-{scene}"), iou_config)
+            backends: dict[str, Perception] = {
+                f"SimPerception ({profile})": SimPerception(
+                    world, rng_for(0, 0, "iou-perception"), SimPerceptionConfig.profile(profile)
+                ),
+                **extra,
+            }
+            by_platform[scene][platform] = evaluate_backends(
+                backends, world, views, tau_trav=PLATFORM_TAU_TRAV[platform], config=iou_config
+            )
+    results = {scene: by_platform[scene][config.platform] for scene in scenes}
     markdown, latex = iou_table(results)
     note = f"\n{n_views} views per scene, {config.platform} (tau_trav {tau}). {_CAPTION}\n"
+    wide_md, wide_tex = iou_platform_table(by_platform, PLATFORM_TAU_TRAV)
+    wide_note = (
+        f"\n{n_views} views per scene and platform, each platform's IoU at its own tau_trav; 'both "
+        f"platforms' pools their pixels. {_CAPTION}\n"
+    )
     out.files += [
         _write(out.out_dir / "table_iou.md", markdown + note),
         _write(out.out_dir / "table_iou.tex", latex),
+        _write(out.out_dir / "table_iou_platforms.md", wide_md + wide_note),
+        _write(out.out_dir / "table_iou_platforms.tex", wide_tex),
     ]
-    return {
+
+    def numbers(r) -> dict:
+        return {"iou": r.iou, "mean_view_iou": r.mean_view_iou, "failures": r.failures}
+
+    out.summary["iou_by_platform"] = {
         scene: {
-            name: {"iou": r.iou, "mean_view_iou": r.mean_view_iou, "failures": r.failures}
-            for name, r in rs.items()
+            **{p: {name: numbers(r) for name, r in rs.items()} for p, rs in by_p.items()},
+            "both": {name: numbers(pool([rs[name] for rs in by_p.values()])) for name in results[scene]},
         }
-        for scene, rs in results.items()
+        for scene, by_p in by_platform.items()
     }
+    return {scene: {name: numbers(r) for name, r in rs.items()} for scene, rs in results.items()}
 
 
 def _no_nan(value: object) -> object:

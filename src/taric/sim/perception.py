@@ -388,7 +388,9 @@ class SimPerceptionConfig:
     tree beside a path, traversability 0, drag a mostly free sector below the threshold)."""
     sector_std: float = 0.05
     """sigma_0: noise std on any sector. Calibrated with ``misjudge_rate`` and ``barrier_share`` so
-    that the pooled sector IoU (Wild and Suburban, both platforms) is Table II's 0.74 for Qwen3-VL-4B."""
+    that the pooled sector IoU (Wild and Suburban, both platforms) is Table II's 0.74 for Qwen3-VL-4B.
+    Both platforms, because Table II names none, and on the Scout Mini alone even the sector oracle
+    is below 0.74 in Wild (0.66; ``taric report`` shows each platform, docs/decisions.md)."""
     mixed_std: float = 0.2
     """sigma_mix: extra std per unit class impurity of the ground (grass next to pavement): mixed
     ground is where judgements differ most (at H = 0.5, two classes half and half, +0.1)."""

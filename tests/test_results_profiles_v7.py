@@ -5,8 +5,8 @@ the episode sets of the full protocol on scenes v7; its run folders (run.json, t
 episodes.jsonl, timings.jsonl), one per profile of PROFILES after the first, are archived in
 ARCHIVE. The ``qwen3-vl-4b`` column is the full protocol's own units on the same episodes (run
 seed 0, episodes 0-29), read from the full run's archive: the same units, so they are not run
-twice. Every SR of the README's
-table and the Kendall tau it gives between the profiles' Wild orders are re-made here.
+twice. Every SR of the README's table and the Kendall tau it gives between the profiles' Wild
+orders are re-made here.
 """
 
 from __future__ import annotations
@@ -41,11 +41,12 @@ RANKED = [m for m in ROWS.values() if m != "taric-oracle-exploration"]
 """The methods whose Wild order is compared across the profiles (the reference is not a method)."""
 
 
-def _members(path: Path) -> dict[str, bytes]:
+def _members(path: Path, within: str = "") -> dict[str, bytes]:
+    """{name: bytes} of the archive's files whose names contain ``within``."""
     with tarfile.open(path) as archive:
         out = {}
         for member in archive.getmembers():
-            handle = archive.extractfile(member)
+            handle = archive.extractfile(member) if within in member.name else None
             if handle is not None:
                 out[member.name] = handle.read()
         return out
@@ -54,17 +55,17 @@ def _members(path: Path) -> dict[str, bytes]:
 @pytest.fixture(scope="module")
 def runs() -> dict[str, dict]:
     """{profile: {"run": run.json, "records": [...], "episodes": {file name: bytes}}}."""
-    full = _members(FULL_ARCHIVE)
+    records, run, _ = full_v7._archive()  # read once for both modules' tests
     profiles = _members(ARCHIVE)
     out = {
         "qwen3-vl-4b": {
-            "run": json.loads(full["full-v7/run.json"]),
+            "run": run,
             "records": [
                 r
-                for r in map(json.loads, full["full-v7/episodes.jsonl"].decode().splitlines())
+                for r in records
                 if r["seed"] == 0 and r["episode"] < EPISODES and r["method"] in ROWS.values()
             ],
-            "episodes": {k.split("/")[-1]: v for k, v in full.items() if "/episodes/" in k},
+            "episodes": {k.split("/")[-1]: v for k, v in _members(FULL_ARCHIVE, "/episodes/").items()},
         }
     }
     for profile in PROFILES[1:]:
